@@ -1,0 +1,185 @@
+"""Equations of motion of the three stages (MODEL.md §5; paper eqs 36, 41).
+
+State y = (q, q̇), shape (12,), q = (x_u, y_u, eta1, x_s, y_s, eta2): the UUV
+centroid in A [m], its pitch [rad], the sub-vehicle centroid in the tube
+frame C [m] and its pitch relative to the tube [rad].
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from sepjax import forces as fz
+from sepjax import geometry as geo
+
+
+class Switches(NamedTuple):
+    """Discrete switches, decided once per RK4 step from its start (§7)."""
+
+    locked: jnp.ndarray  # stage 1: sub-vehicle locked in the tube
+    thrust: jnp.ndarray  # launch thrust acts
+    latched: jnp.ndarray  # stage 3: tail has left the tube; tube forces off
+
+
+class Aux(NamedTuple):
+    """What the metrics need from one evaluation (gasket slots are (N_max,))."""
+
+    force_left: jnp.ndarray  # per-slot force magnitude [N]
+    force_right: jnp.ndarray
+    comp_left: jnp.ndarray  # active compression s_x s_y δ [m]
+    comp_right: jnp.ndarray
+    delta_left: jnp.ndarray  # raw compression δ [m]
+    delta_right: jnp.ndarray
+    xi_left: jnp.ndarray  # body station of the contact [m]
+    xi_right: jnp.ndarray
+
+
+def sub_centroid_b(q, params):
+    """Sub-vehicle centroid relative to o_B in B: (x_la − y_s, y_la + x_s) [m]."""
+    return jnp.stack([params.tube.x - q[4], params.tube.y + q[3]])
+
+
+def uuv_velocity_b(q, qd):
+    """UUV centroid velocity in B components [m/s]."""
+    return geo.a_to_b(qd[:2], q[2])
+
+
+def sub_velocity_b(q, qd, params):
+    """Absolute sub-vehicle centroid velocity in B components [m/s]."""
+    p = sub_centroid_b(q, params)
+    return uuv_velocity_b(q, qd) + qd[2] * jnp.stack([-p[1], p[0]]) + jnp.stack([-qd[4], qd[3]])
+
+
+def uuv_external(q, qd, params):
+    """Forces on the UUV other than the interaction, in B, and its moment."""
+    eta1, u = q[2], params.uuv
+    hydro_f, hydro_m = fz.uuv_hydro(uuv_velocity_b(q, qd), qd[2], params)
+    force = (
+        fz.weight(u.mass, eta1, params.env.g)
+        + hydro_f
+        + fz.uuv_buoyancy(eta1, params)
+        + jnp.stack([u.thrust, 0.0])
+    )
+    return force, u.elevator_moment + hydro_m
+
+
+def stage1_accelerations(q, qd, params, uuv_force, uuv_moment):
+    """Composite-body accelerations (eq 41): returns q̈ with the sub's part zero."""
+    m_u, m_s = params.uuv.mass, params.sub.mass
+    eta1, w1 = q[2], qd[2]
+    p = jnp.stack([params.tube.x, params.tube.y + params.sub.tail_length])
+    g_s = fz.weight(m_s, eta1, params.env.g)
+    b_s, _, xi_b = fz.sub_buoyancy(eta1, 0.0, params.sub.tail_length, params, True)
+    p_b = p + jnp.stack([0.0, xi_b])
+    m = m_u + m_s
+    j = params.uuv.inertia + params.sub.inertia + m_s * jnp.dot(p, p)
+    f = uuv_force + g_s + b_s + m_s * w1**2 * p
+    mom = uuv_moment + geo.cross(p, g_s) + geo.cross(p_b, b_s)
+    # Eliminate a_u from the 3×3 system [[m I, m_s k×p], [m_s p×, j]].
+    eta1_dd = (mom - m_s * geo.cross(p, f) / m) / (j - m_s**2 * jnp.dot(p, p) / m)
+    a_u = (f - m_s * eta1_dd * jnp.stack([-p[1], p[0]])) / m
+    zero = jnp.zeros(3)
+    return jnp.concatenate([geo.b_to_a(a_u, eta1), eta1_dd[None], zero])
+
+
+def interaction(q, params, switches: Switches, smooth: bool):
+    """Thrust plus gaskets on the sub-vehicle: force in B, moment on the sub,
+    moment on the UUV (opposite forces at the same points), and the Aux."""
+    x_s, y_s, eta2 = q[3], q[4], q[5]
+    f_l, f_r, c_l, c_r, (d_l, d_r, xi_l, xi_r, x_i) = fz.gasket_forces(
+        x_s, y_s, eta2, params, smooth
+    )
+    tube_on = jnp.where(switches.latched, 0.0, 1.0)
+    f_l, f_r, c_l, c_r = f_l * tube_on, f_r * tube_on, c_l * tube_on, c_r * tube_on
+    g_force_c, g_moment_sub, g_moment_uuv = fz.gasket_resultant(f_l, f_r, x_s, x_i, params)
+
+    thrust_on = jnp.where(switches.thrust & ~switches.latched, 1.0, 0.0)
+    t_force_c, t_point_c = fz.launch_thrust(x_s, y_s, eta2, params)
+    t_force_c = t_force_c * thrust_on
+    t_point_b = jnp.stack([params.tube.x, params.tube.y]) + geo.c_to_b(t_point_c)
+    t_moment_uuv = geo.cross(t_point_b, -geo.c_to_b(t_force_c))
+
+    force_b = geo.c_to_b(g_force_c + t_force_c)
+    aux = Aux(f_l, f_r, c_l, c_r, d_l, d_r, xi_l, xi_r)
+    return force_b, g_moment_sub, g_moment_uuv + t_moment_uuv, aux
+
+
+def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment):
+    """Newton–Euler for each body (eq 36): q̈ and the Aux."""
+    m_u, m_s = params.uuv.mass, params.sub.mass
+    eta1, x_s, y_s, eta2 = q[2], q[3], q[4], q[5]
+    w1 = qd[2]
+    f_int, m_int_sub, m_int_uuv, aux = interaction(q, params, switches, smooth)
+
+    a_u = (uuv_force - f_int) / m_u
+    eta1_dd = (uuv_moment + m_int_uuv) / params.uuv.inertia
+
+    xi_e, raw = geo.exposed_start(x_s, eta2, params, smooth)
+    v_s = sub_velocity_b(q, qd, params)
+    h_force, h_moment = fz.sub_hydro(v_s, w1 + qd[5], eta2, xi_e, raw, params, smooth)
+    b_force, b_moment, _ = fz.sub_buoyancy(eta1, eta2, xi_e, params, False)
+    g_s = fz.weight(m_s, eta1, params.env.g)
+    a_s = (g_s + h_force + b_force + f_int) / m_s
+
+    xd_s, yd_s = qd[3], qd[4]
+    px, py = params.tube.x - y_s, params.tube.y + x_s
+    known = jnp.stack(
+        [
+            -2 * w1 * xd_s - eta1_dd * py - w1**2 * px,
+            -2 * w1 * yd_s + eta1_dd * px - w1**2 * py,
+        ]
+    )
+    rel = a_s - a_u - known  # = (−ÿ_s, ẍ_s)
+    eta2_dd = (h_moment + b_moment + m_int_sub) / params.sub.inertia - eta1_dd
+    qdd = jnp.concatenate([geo.b_to_a(a_u, eta1), jnp.stack([eta1_dd, rel[1], -rel[0], eta2_dd])])
+    return qdd, aux
+
+
+def vector_field_aux(t, y, args):
+    """ẏ = f(t, y) with the Aux of this evaluation; ``args = (params, switches)``."""
+    del t  # autonomous within a step: time enters only through the switches
+    params, switches = args
+    smooth = params.sim.smooth
+    q, qd = y[:6], y[6:]
+    uuv_force, uuv_moment = uuv_external(q, qd, params)
+    qdd23, aux = stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment)
+    qdd1 = stage1_accelerations(q, qd, params, uuv_force, uuv_moment)
+    locked = switches.locked
+    qdd = jnp.where(locked, qdd1, qdd23)
+    qd_out = jnp.where(locked, qd * jnp.array([1, 1, 1, 0, 0, 0.0]), qd)
+    return jnp.concatenate([qd_out, qdd]), aux
+
+
+def vector_field(t, y, args):
+    """ẏ = f(t, y, args) for ``args = (params, switches)``, shape (12,)."""
+    return vector_field_aux(t, y, args)[0]
+
+
+def absolute_kinematics(y, params):
+    """Both centroids' positions and velocities in A, and both absolute angular rates.
+
+    Returns (r_u, v_u, r_s, v_s, omega_u, omega_s); lengths in m, rates in rad/s.
+    """
+    q, qd = y[:6], y[6:]
+    eta1 = q[2]
+    r_u, v_u = q[:2], qd[:2]
+    r_s = r_u + geo.b_to_a(sub_centroid_b(q, params), eta1)
+    v_s = geo.b_to_a(sub_velocity_b(q, qd, params), eta1)
+    return r_u, v_u, r_s, v_s, qd[2], qd[2] + qd[5]
+
+
+def momentum(y, params):
+    """Total linear momentum in A [kg m/s] (2,) and angular momentum about the
+    origin of A [kg m²/s], for checking conservation."""
+    m_u, m_s = params.uuv.mass, params.sub.mass
+    r_u, v_u, r_s, v_s, w_u, w_s = absolute_kinematics(y, params)
+    linear = m_u * v_u + m_s * v_s
+    angular = (
+        params.uuv.inertia * w_u
+        + params.sub.inertia * w_s
+        + m_u * geo.cross(r_u, v_u)
+        + m_s * geo.cross(r_s, v_s)
+    )
+    return linear, angular

@@ -1,0 +1,186 @@
+"""Fixed-step RK4 rollout in ``lax.scan`` (MODEL.md §7).
+
+``rollout(params)`` is a pure function of the parameter pytree: jit it, vmap
+it or differentiate it. ``simulate`` is the package's one jit boundary, with
+an optional progress bar.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sepjax import geometry as geo
+from sepjax import metrics as mx
+from sepjax.dynamics import Switches, vector_field_aux
+
+
+class Trajectory(NamedTuple):
+    """Saved samples, S = n_steps / save_every + 1 of them (t = 0 … duration)."""
+
+    t: jnp.ndarray  # (S,) [s]
+    y: jnp.ndarray  # (S, 12): q then q̇
+    stage: jnp.ndarray  # (S,) 1, 2 or 3
+    compression_left: jnp.ndarray  # (S, N_max) active compression [m]
+    compression_right: jnp.ndarray
+    force_left: jnp.ndarray  # (S,) F_L [N]
+    force_right: jnp.ndarray
+
+
+class Result(NamedTuple):
+    trajectory: Trajectory
+    metrics: mx.Metrics
+    final_state: jnp.ndarray  # (12,)
+
+    @property
+    def ok(self):
+        """True where the rollout stayed finite (a status flag, batched like the rest)."""
+        return jnp.isnan(self.metrics.nonfinite_time)
+
+
+def rk4_step(f, t, y, dt, args):
+    """One classical RK4 step; returns (y_next, aux of the first stage)."""
+    k1, aux = f(t, y, args)
+    k2, _ = f(t + 0.5 * dt, y + 0.5 * dt * k1, args)
+    k3, _ = f(t + 0.5 * dt, y + 0.5 * dt * k2, args)
+    k4, _ = f(t + dt, y + dt * k3, args)
+    return y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), aux
+
+
+def initial_state(params):
+    """y0: trimmed stage-1 state with the sub-vehicle locked (x_s = l_s1), (12,)."""
+    u = params.uuv
+    heading = u.pitch - u.alpha
+    z = jnp.zeros(())
+    q0 = jnp.stack([z, z, z + u.pitch, z + params.sub.tail_length, z, z])
+    qd0 = jnp.stack([u.speed * jnp.cos(heading), u.speed * jnp.sin(heading), z, z, z, z])
+    return jnp.concatenate([q0, qd0])
+
+
+def launch_steps(params):
+    """Step indices where the lock releases and the thrust ends (§7)."""
+    dt = params.sim.dt
+    k0 = jnp.round(params.launch.time / dt)
+    k1 = jnp.round((params.launch.time + params.launch.duration) / dt)
+    return k0, k1
+
+
+def switches_at(k, y, latched, params) -> Switches:
+    """Switches for the step that starts at index k in state y."""
+    k0, k1 = launch_steps(params)
+    locked = k < k0
+    thrust = (k >= k0) & (k < k1)
+    tail = geo.tail_station(y[3], y[5], params)
+    return Switches(locked, thrust, latched | (~locked & (tail >= params.tube.length)))
+
+
+class Carry(NamedTuple):
+    k: jnp.ndarray
+    y: jnp.ndarray
+    latched: jnp.ndarray
+    acc: mx.Acc
+
+
+def _step(carry: Carry, params):
+    dt = params.sim.dt
+    t = carry.k * dt
+    sw = switches_at(carry.k, carry.y, carry.latched, params)
+    y_next, aux = rk4_step(vector_field_aux, t, carry.y, dt, (params, sw))
+    acc = mx.update(carry.acc, t, carry.y, sw, carry.latched, aux, params)
+    return Carry(carry.k + 1, y_next, sw.latched, acc), (sw, aux)
+
+
+def _sample(t, y, sw, aux):
+    return (t, y, mx.stage_label(sw), aux.comp_left, aux.comp_right,
+            jnp.sum(aux.force_left), jnp.sum(aux.force_right))  # fmt: skip
+
+
+def rollout(params, y0=None, *, progress=None) -> Result:
+    """Integrate one separation; pure and traceable.
+
+    ``y0`` defaults to ``initial_state(params)``. ``progress`` is an optional
+    host callback ``progress(done_steps)`` called about 50 times per run.
+    """
+    y0 = initial_state(params) if y0 is None else y0
+    every = params.sim.save_every
+    n_chunks = params.sim.n_steps // every
+    tick = max(1, n_chunks // 50)
+    carry = Carry(jnp.zeros((), jnp.int64), y0, jnp.zeros((), bool), mx.init(params, y0))
+
+    def chunk(carry, i):
+        t = carry.k * params.sim.dt
+        y = carry.y
+        carry, (sw, aux) = _step(carry, params)
+        if every > 1:
+            carry = jax.lax.scan(lambda c, _: (_step(c, params)[0], None), carry, None, every - 1)[
+                0
+            ]
+        if progress is not None:
+            jax.lax.cond(
+                (i + 1) % tick == 0,
+                lambda: jax.debug.callback(progress, (i + 1) * every),
+                lambda: None,
+            )
+        return carry, _sample(t, y, sw, aux)
+
+    carry, samples = jax.lax.scan(chunk, carry, jnp.arange(n_chunks))
+    # The final state, as one more sample.
+    sw = switches_at(carry.k, carry.y, carry.latched, params)
+    _, aux = vector_field_aux(carry.k * params.sim.dt, carry.y, (params, sw))
+    last = _sample(carry.k * params.sim.dt, carry.y, sw, aux)
+    samples = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[None]]), samples, last)
+    return Result(Trajectory(*samples), carry.acc.m, carry.y)
+
+
+@functools.partial(jax.jit, static_argnames=("progress",))
+def _simulate_jit(params, progress=None):
+    return rollout(params, progress=progress)
+
+
+def simulate(params, *, progress: bool = False) -> Result:
+    """Compile (once per static configuration) and run ``rollout``.
+
+    With ``progress`` a tqdm bar shows the steps done once the run has taken
+    more than two seconds.
+    """
+    if not progress:
+        return _simulate_jit(params)
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=params.sim.n_steps, unit="step", delay=2.0, desc="simulate", leave=False)
+    state = {"done": 0}
+
+    def advance(done):
+        done = int(np.asarray(done))
+        bar.update(done - state["done"])
+        state["done"] = done
+
+    try:
+        result = _simulate_jit(params, progress=_Progress(advance))
+        jax.block_until_ready(result)
+    finally:
+        bar.close()
+    return result
+
+
+class _Progress:
+    """A hashable callback wrapper: one compiled program serves every bar."""
+
+    current = None
+
+    def __init__(self, fn):
+        _Progress.current = fn
+
+    def __call__(self, done):
+        if _Progress.current is not None:
+            _Progress.current(done)
+
+    def __hash__(self):
+        return hash(_Progress)
+
+    def __eq__(self, other):
+        return isinstance(other, _Progress)

@@ -1,0 +1,196 @@
+"""Separation metrics (MODEL.md §9), accumulated over every RK4 step.
+
+``init``/``update`` run inside the scan; ``Metrics`` is the result pytree
+(float64 arrays, NaN where a quantity never occurred); ``summary`` turns one
+unbatched ``Metrics`` into the ``summary.json`` dictionary.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from sepjax import geometry as geo
+
+NAN = jnp.nan
+SIDES = ("left", "right")
+
+
+class Metrics(NamedTuple):
+    """Per-run metrics; lengths in m, forces in N, angles in rad, times in s."""
+
+    pitch_sub: jnp.ndarray  # max |η2| over stage 2
+    pitch_uuv: jnp.ndarray  # max |η1 − η10| over stage 2
+    peak_load: jnp.ndarray  # max over stage 2 of max(F_L, F_R)
+    peak_gasket_force: jnp.ndarray  # max single-gasket force over stage 2
+    load_fluctuation: jnp.ndarray  # total variation of F_R over stage 2
+    max_comp_left: jnp.ndarray  # (N_max,) max active compression per slot
+    max_comp_right: jnp.ndarray
+    min_clearance: jnp.ndarray  # min gap sub-vehicle to wall at gaskets and lip
+    exit_time: jnp.ndarray  # tail crosses the exit plane (NaN: never)
+    exit_speed: jnp.ndarray  # tail speed along the tube axis then
+    wall_time: jnp.ndarray  # first gasket compressed past l_e (NaN: never)
+    wall_side: jnp.ndarray  # 0 left, 1 right
+    wall_gasket: jnp.ndarray  # slot index, 0-based
+    lip_time: jnp.ndarray
+    lip_side: jnp.ndarray
+    bottom_time: jnp.ndarray  # tail reaches the tube bottom before exit
+    return_time: jnp.ndarray  # tail back inside the tube after exit
+    nonfinite_time: jnp.ndarray  # first step whose state is not finite
+    last_finite_time: jnp.ndarray
+    last_finite_state: jnp.ndarray  # (12,)
+    last_finite_stage: jnp.ndarray
+
+
+class Acc(NamedTuple):
+    m: Metrics
+    prev_force_right: jnp.ndarray
+    prev_tail: jnp.ndarray
+    prev_tail_speed: jnp.ndarray
+
+
+def init(params, y0) -> Acc:
+    n = params.gaskets.max_count
+    z = jnp.zeros(())
+    nan = jnp.full((), NAN)
+    m = Metrics(
+        pitch_sub=z, pitch_uuv=z, peak_load=z, peak_gasket_force=z, load_fluctuation=z,
+        max_comp_left=jnp.zeros(n), max_comp_right=jnp.zeros(n), min_clearance=jnp.full((), jnp.inf),
+        exit_time=nan, exit_speed=nan, wall_time=nan, wall_side=z - 1, wall_gasket=z - 1,
+        lip_time=nan, lip_side=z - 1, bottom_time=nan, return_time=nan, nonfinite_time=nan,
+        last_finite_time=z, last_finite_state=y0, last_finite_stage=z + 1,
+    )  # fmt: skip
+    return Acc(m, nan, nan, nan)
+
+
+def _first(old_time, happens, t):
+    return jnp.where(jnp.isnan(old_time) & happens, t, old_time)
+
+
+def stage_label(switches):
+    """1 locked, 2 in the tube, 3 after the exit."""
+    return jnp.where(switches.locked, 1, jnp.where(switches.latched, 3, 2))
+
+
+def update(acc: Acc, t, y, switches, latched_before, aux, params) -> Acc:
+    """Fold the state at the start of one RK4 step into the accumulators."""
+    m = acc.m
+    s, tube, g = params.sub, params.tube, params.gaskets
+    q, qd = y[:6], y[6:]
+    x_s, y_s, eta2 = q[3], q[4], q[5]
+    stage2 = ~switches.locked & ~switches.latched
+    in_tube = ~switches.latched
+
+    f_l, f_r = jnp.sum(aux.force_left), jnp.sum(aux.force_right)
+    load = jnp.maximum(f_l, f_r)
+    single = jnp.maximum(jnp.max(aux.force_left), jnp.max(aux.force_right))
+
+    def smax(old, new):
+        return jnp.where(stage2, jnp.maximum(old, new), old)
+
+    # Geometric (hard) findings, whatever the contact mode.
+    l_e = params.natural_length
+    real = geo.slot_weights(g) > 0.5
+    on_l = real & (aux.xi_left > -s.tail_length) & (aux.xi_left < s.head_length)
+    on_r = real & (aux.xi_right > -s.tail_length) & (aux.xi_right < s.head_length)
+    gap_l = jnp.where(on_l, l_e - aux.delta_left, jnp.inf)
+    gap_r = jnp.where(on_r, l_e - aux.delta_right, jnp.inf)
+    lip_dl, lip_dr, lip_xl, lip_xr = geo.compressions(x_s, y_s, eta2, tube.length, params)
+    lip_on_l = (lip_xl > -s.tail_length) & (lip_xl < s.head_length)
+    lip_on_r = (lip_xr > -s.tail_length) & (lip_xr < s.head_length)
+    lip_gap_l = jnp.where(lip_on_l, l_e - lip_dl, jnp.inf)
+    lip_gap_r = jnp.where(lip_on_r, l_e - lip_dr, jnp.inf)
+    clearance = jnp.minimum(
+        jnp.minimum(jnp.min(gap_l), jnp.min(gap_r)), jnp.minimum(lip_gap_l, lip_gap_r)
+    )
+    wall_l, wall_r = jnp.min(gap_l) < 0, jnp.min(gap_r) < 0
+    wall_now = stage2 & (wall_l | wall_r) & jnp.isnan(m.wall_time)
+    wall_index = jnp.where(wall_l, jnp.argmin(gap_l), jnp.argmin(gap_r))
+    lip_l, lip_r = lip_gap_l < 0, lip_gap_r < 0
+    lip_now = stage2 & (lip_l | lip_r) & jnp.isnan(m.lip_time)
+
+    tail = geo.tail_station(x_s, eta2, params)
+    tail_y = y_s - s.tail_length * jnp.sin(eta2)
+    tail_speed = qd[3] + s.tail_length * jnp.sin(eta2) * qd[5]
+    exits = switches.latched & ~latched_before
+    frac = (tube.length - acc.prev_tail) / (tail - acc.prev_tail)
+    back = switches.latched & ~exits & (tail < tube.length) & (jnp.abs(tail_y) < tube.radius)
+
+    finite = jnp.all(jnp.isfinite(y))
+    fluct_step = jnp.where(
+        stage2 & ~jnp.isnan(acc.prev_force_right), jnp.abs(f_r - acc.prev_force_right), 0.0
+    )
+    m = m._replace(
+        pitch_sub=smax(m.pitch_sub, jnp.abs(eta2)),
+        pitch_uuv=smax(m.pitch_uuv, jnp.abs(q[2] - params.uuv.pitch)),
+        peak_load=smax(m.peak_load, load),
+        peak_gasket_force=smax(m.peak_gasket_force, single),
+        load_fluctuation=m.load_fluctuation + fluct_step,
+        max_comp_left=jnp.where(in_tube, jnp.maximum(m.max_comp_left, aux.comp_left), m.max_comp_left),
+        max_comp_right=jnp.where(in_tube, jnp.maximum(m.max_comp_right, aux.comp_right), m.max_comp_right),
+        min_clearance=jnp.where(stage2, jnp.minimum(m.min_clearance, clearance), m.min_clearance),
+        exit_time=jnp.where(exits, t - params.sim.dt * (1 - frac), m.exit_time),
+        exit_speed=jnp.where(exits, acc.prev_tail_speed + frac * (tail_speed - acc.prev_tail_speed), m.exit_speed),
+        wall_time=jnp.where(wall_now, t, m.wall_time),
+        wall_side=jnp.where(wall_now, jnp.where(wall_l, 0, 1), m.wall_side),
+        wall_gasket=jnp.where(wall_now, wall_index, m.wall_gasket),
+        lip_time=jnp.where(lip_now, t, m.lip_time),
+        lip_side=jnp.where(lip_now, jnp.where(lip_l, 0, 1), m.lip_side),
+        bottom_time=_first(m.bottom_time, stage2 & (tail < 0), t),
+        return_time=_first(m.return_time, back, t),
+        nonfinite_time=_first(m.nonfinite_time, ~finite, t),
+        last_finite_time=jnp.where(finite, t, m.last_finite_time),
+        last_finite_state=jnp.where(finite, y, m.last_finite_state),
+        last_finite_stage=jnp.where(finite, stage_label(switches), m.last_finite_stage),
+    )  # fmt: skip
+    prev_fr = jnp.where(stage2, f_r, acc.prev_force_right)
+    return Acc(m, prev_fr, tail, tail_speed)
+
+
+def _opt(x, scale=1.0):
+    x = float(x)
+    return None if not np.isfinite(x) else x * scale
+
+
+def strikes(m: Metrics, params) -> list[dict]:
+    """The safety findings of one run, each with its time and place."""
+    out = []
+    if np.isfinite(m.wall_time):
+        i = int(m.wall_gasket)
+        x_i = float(params.gaskets.first + i * params.gaskets.spacing)
+        out.append({"kind": "wall", "time_s": float(m.wall_time), "side": SIDES[int(m.wall_side)],
+                    "gasket": i + 1, "x_m": x_i,
+                    "what": "a gasket is compressed past its natural length: the sub-vehicle touches the tube wall"})  # fmt: skip
+    if np.isfinite(m.lip_time):
+        out.append({"kind": "lip", "time_s": float(m.lip_time), "side": SIDES[int(m.lip_side)],
+                    "x_m": float(params.tube.length), "what": "the sub-vehicle touches the tube lip"})  # fmt: skip
+    if np.isfinite(m.bottom_time):
+        out.append({"kind": "bottom", "time_s": float(m.bottom_time), "x_m": 0.0,
+                    "what": "the tail reaches the tube bottom before the exit"})  # fmt: skip
+    if np.isfinite(m.return_time):
+        out.append({"kind": "return", "time_s": float(m.return_time), "x_m": float(params.tube.length),
+                    "what": "the sub-vehicle comes back through the exit plane"})  # fmt: skip
+    if not np.isfinite(m.exit_time):
+        out.append({"kind": "no_exit", "time_s": None, "x_m": None,
+                    "what": "the sub-vehicle never leaves the tube within sim.duration"})  # fmt: skip
+    return out
+
+
+def summary(m: Metrics, params) -> dict:
+    """The §9 metrics as summary.json keys (mm, deg, N, s, m/s); n real gaskets only."""
+    n = int(round(float(params.gaskets.count)))
+    return {
+        "pitch_sub_deg": float(np.degrees(m.pitch_sub)),
+        "pitch_uuv_deg": float(np.degrees(m.pitch_uuv)),
+        "peak_load_N": float(m.peak_load),
+        "peak_gasket_force_N": float(m.peak_gasket_force),
+        "load_fluctuation_N": float(m.load_fluctuation),
+        "max_compression_left_mm": [float(v) * 1e3 for v in np.asarray(m.max_comp_left)[:n]],
+        "max_compression_right_mm": [float(v) * 1e3 for v in np.asarray(m.max_comp_right)[:n]],
+        "exit_time_s": _opt(m.exit_time),
+        "exit_speed_mps": _opt(m.exit_speed),
+        "min_clearance_mm": _opt(m.min_clearance, 1e3),
+        "strikes": strikes(m, params),
+    }

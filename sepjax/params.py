@@ -1,0 +1,388 @@
+"""Model parameters (MODEL.md §2) as validated pytrees, SI units, radians.
+
+Each field is named after its config key (``section.key``); validation runs
+at construction, outside jit, and raises one-line ``ValueError``s that name
+the key and the allowed range. Modes and array sizes are static fields, every
+other number is a float64 leaf, so one compiled rollout serves all values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import numpy as np
+
+from sepjax._pytree import pytree_dataclass, static
+
+CONTACT_MODES = ("smooth", "hard")
+
+
+def _is_concrete(v) -> bool:
+    return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(v))
+
+
+def _f64(v):
+    return np.asarray(v, dtype=np.float64) if _is_concrete(v) else v
+
+
+def check(key: str, value, ok: bool, allowed: str) -> None:
+    """Raise ``ValueError('key = value: must be allowed')`` unless ``ok``."""
+    if not ok:
+        raise ValueError(f"{key} = {_show(value)}: must be {allowed}")
+
+
+def _show(value) -> str:
+    a = np.asarray(value)
+    if a.ndim == 0:
+        return repr(a.item())
+    return repr(a.tolist())
+
+
+def _finite(key, v):
+    if v is None:  # a derived default, resolved by Params
+        return
+    check(key, v, bool(np.all(np.isfinite(v))), "a finite number")
+
+
+def _positive(obj, section, *names, unit=""):
+    for n in names:
+        v = getattr(obj, n)
+        _finite(f"{section}.{n}", v)
+        check(f"{section}.{n}", v, v is None or bool(np.all(v > 0)), f"> 0{unit}")
+
+
+def _nonnegative(obj, section, *names, unit=""):
+    for n in names:
+        v = getattr(obj, n)
+        _finite(f"{section}.{n}", v)
+        check(f"{section}.{n}", v, v is None or bool(np.all(v >= 0)), f">= 0{unit}")
+
+
+def _finite_fields(obj, section, *names):
+    for n in names:
+        _finite(f"{section}.{n}", getattr(obj, n))
+
+
+class _Leaves:
+    """Converts every data field to a float64 array and validates concrete values."""
+
+    def __post_init__(self):
+        for name, v in vars(self).items():
+            if name in getattr(self, "_static_names", ()):
+                continue
+            if isinstance(v, (int, float, np.ndarray, list, tuple)) and not isinstance(v, bool):
+                object.__setattr__(self, name, _f64(v))
+        if _is_concrete([getattr(self, n) for n in vars(self)]):
+            self.validate()
+
+    def validate(self):  # pragma: no cover - overridden
+        pass
+
+
+@pytree_dataclass
+class Env(_Leaves):
+    """Environment: water density ρ [kg/m³] and gravity g [m/s²]."""
+
+    rho: float = 1025.0
+    g: float = 9.81
+
+    def validate(self):
+        _nonnegative(self, "env", "rho", unit=" kg/m^3")
+        _nonnegative(self, "env", "g", unit=" m/s^2")
+
+
+@pytree_dataclass
+class UUV(_Leaves):
+    """The carrier vehicle. Angles [rad], forces [N], moments [N m].
+
+    ``cl``, ``cd``, ``cm`` are ascending polynomial coefficients in α [rad];
+    ``added_mass`` is (X_u̇, Z_ẇ, M_q̇) [kg, kg, kg m²].
+    """
+
+    mass: float = 5975.0
+    inertia: float = 9497.4
+    volume: float | None = None  # derived: neutral composite (MODEL.md §2)
+    ref_area: float = 1.131
+    ref_length: float = 6.0
+    speed: float = 1.0
+    pitch: float = math.radians(10.0)
+    alpha: float = 0.0
+    thrust: float = 40.42
+    elevator_moment: float = 4470.44
+    cl: tuple = (0.0, 1.9)
+    cd: tuple = (0.06975, 0.0, 1.5)
+    cm: tuple = (0.0, 1.2)
+    cmq: float = 0.0
+    added_mass: tuple = (0.0, 0.0, 0.0)
+
+    def validate(self):
+        _positive(self, "uuv", "mass", unit=" kg")
+        _positive(self, "uuv", "inertia", unit=" kg m^2")
+        _positive(self, "uuv", "ref_area", unit=" m^2")
+        _positive(self, "uuv", "ref_length", unit=" m")
+        _nonnegative(self, "uuv", "volume", unit=" m^3")
+        _nonnegative(self, "uuv", "speed", unit=" m/s")
+        _finite_fields(self, "uuv", "alpha", "thrust", "elevator_moment", "cmq")
+        check(
+            "uuv.pitch",
+            np.degrees(self.pitch),
+            bool(np.all(np.abs(self.pitch) < np.pi / 2)),
+            "in (-90, 90) deg",
+        )
+        for n in ("cl", "cd", "cm"):
+            v = getattr(self, n)
+            check(f"uuv.{n}", v, v.ndim >= 1 and v.shape[-1] >= 1, "a non-empty list of numbers")
+            _finite(f"uuv.{n}", v)
+        am = self.added_mass
+        check("uuv.added_mass", am, am.shape[-1:] == (3,), "three numbers [X_udot, Z_wdot, M_qdot]")
+        _finite("uuv.added_mass", am)
+        check(
+            "uuv.added_mass",
+            am,
+            bool(np.all(am == 0)),
+            "[0, 0, 0] (UUV added mass is not implemented yet)",
+        )
+
+
+@pytree_dataclass
+class Sub(_Leaves):
+    """The sub-vehicle: a cylinder of radius R_s from −l_s1 (tail) to l_s2 (head) [m]."""
+
+    mass: float = 1195.0
+    inertia: float = 2050.0
+    radius: float = 0.25
+    tail_length: float = 0.8866
+    head_length: float = 2.6
+    crossflow_cd: float = 1.2
+    axial_cd: float = 0.3
+    added_mass: bool = static(False)
+
+    _static_names = ("added_mass",)
+
+    @property
+    def volume(self):
+        """Displaced volume π R_s² (l_s1 + l_s2) [m³]."""
+        return np.pi * self.radius**2 * (self.tail_length + self.head_length)
+
+    def validate(self):
+        _positive(self, "sub", "mass", unit=" kg")
+        _positive(self, "sub", "inertia", unit=" kg m^2")
+        _positive(self, "sub", "radius", "tail_length", "head_length", unit=" m")
+        _nonnegative(self, "sub", "crossflow_cd", "axial_cd")
+        check(
+            "sub.added_mass",
+            self.added_mass,
+            not self.added_mass,
+            "false (sub-vehicle added mass is not implemented yet)",
+        )
+
+
+@pytree_dataclass
+class Tube(_Leaves):
+    """The launch tube: bottom centre at (x, y) in the UUV frame B [m]."""
+
+    x: float = 0.79133
+    y: float = -0.5
+    radius: float = 0.27
+    length: float | None = None  # derived: l_s1 + l_s2
+    flooded: bool = static(True)
+
+    _static_names = ("flooded",)
+
+    def validate(self):
+        _finite_fields(self, "tube", "x", "y")
+        _positive(self, "tube", "radius", "length", unit=" m")
+
+
+@pytree_dataclass
+class Gaskets(_Leaves):
+    """Gasket layout: ``max_count`` slots at x_i = first + (i−1) spacing [m].
+
+    ``count`` is data (a float): integer counts weight slots 1 for i ≤ n and
+    0 beyond; with ``relaxed`` the weights are σ((n + ½ − i)/count_width)
+    (MODEL.md §8). Stiffness k_e [N/m], preload δ0 [m].
+    """
+
+    stiffness: float = 5.0e5
+    count: float = 20.0
+    first: float = 0.1
+    spacing: float | None = None  # derived: (L_la − 2 x_1)/(n − 1)
+    preload: float = 0.0005
+    count_width: float = 0.25
+    max_count: int = static(40)
+    relaxed: bool = static(False)
+
+    _static_names = ("max_count", "relaxed")
+
+    def validate(self):
+        _positive(self, "gaskets", "stiffness", unit=" N/m")
+        _positive(self, "gaskets", "spacing", unit=" m")
+        _positive(self, "gaskets", "count_width")
+        _nonnegative(self, "gaskets", "first", "preload", unit=" m")
+        check(
+            "gaskets.max_count",
+            self.max_count,
+            isinstance(self.max_count, int) and self.max_count >= 2,
+            "an integer >= 2",
+        )
+        n = self.count
+        _finite("gaskets.count", n)
+        check("gaskets.count", n, bool(np.all(n >= 2)), ">= 2")
+        check(
+            "gaskets.count",
+            n,
+            bool(np.all(n <= self.max_count)),
+            f"<= gaskets.max_count = {self.max_count}",
+        )
+        if not self.relaxed:
+            check("gaskets.count", n, bool(np.all(n == np.round(n))), "an integer")
+
+
+@pytree_dataclass
+class Launch(_Leaves):
+    """Launch thrust f [N] acting for ``duration`` t_h [s] from ``time`` t_0 [s]."""
+
+    force: float = 145600.0
+    duration: float = 0.06
+    time: float = 0.5
+
+    def validate(self):
+        _nonnegative(self, "launch", "force", unit=" N")
+        _positive(self, "launch", "duration", unit=" s")
+        _nonnegative(self, "launch", "time", unit=" s")
+
+
+@pytree_dataclass
+class Sim(_Leaves):
+    """Integration settings: fixed RK4 step ``dt`` [s] for ``n_steps`` steps.
+
+    ``n_steps``, ``save_every``, ``contact`` and ``quadrature_nodes`` are
+    static: they fix the compiled program's shapes and branches.
+    """
+
+    dt: float = 1e-4
+    eps_compression: float = 1e-5
+    eps_station: float = 5e-3
+    n_steps: int = static(20000)
+    save_every: int = static(10)
+    contact: str = static("smooth")
+    quadrature_nodes: int = static(16)
+
+    _static_names = ("n_steps", "save_every", "contact", "quadrature_nodes")
+
+    @property
+    def duration(self):
+        """Simulated time n_steps · dt [s]."""
+        return self.n_steps * self.dt
+
+    def validate(self):
+        _positive(self, "sim", "dt", unit=" s")
+        _positive(self, "sim", "eps_compression", "eps_station", unit=" m")
+        check(
+            "sim.duration",
+            self.n_steps,
+            isinstance(self.n_steps, int) and self.n_steps >= 1,
+            "at least one step of sim.dt",
+        )
+        check(
+            "sim.save_every",
+            self.save_every,
+            isinstance(self.save_every, int) and self.save_every >= 1,
+            "an integer >= 1",
+        )
+        check(
+            "sim.save_every",
+            self.save_every,
+            self.n_steps % self.save_every == 0,
+            f"a divisor of the step count {self.n_steps}",
+        )
+        check("sim.contact", self.contact, self.contact in CONTACT_MODES, "'smooth' or 'hard'")
+        check(
+            "sim.quadrature_nodes",
+            self.quadrature_nodes,
+            isinstance(self.quadrature_nodes, int) and 1 <= self.quadrature_nodes <= 128,
+            "an integer in [1, 128]",
+        )
+
+    @property
+    def smooth(self) -> bool:
+        return self.contact == "smooth"
+
+
+@pytree_dataclass
+class Params:
+    """Everything one separation needs. Cross-section checks run here."""
+
+    env: Env = dataclasses.field(default_factory=Env)
+    uuv: UUV = dataclasses.field(default_factory=UUV)
+    sub: Sub = dataclasses.field(default_factory=Sub)
+    tube: Tube = dataclasses.field(default_factory=Tube)
+    gaskets: Gaskets = dataclasses.field(default_factory=Gaskets)
+    launch: Launch = dataclasses.field(default_factory=Launch)
+    sim: Sim = dataclasses.field(default_factory=Sim)
+
+    def __post_init__(self):
+        if _is_concrete(self):
+            self._derive()
+            self.validate()
+
+    def _derive(self):
+        """Fill the derived defaults (None) from the other values (MODEL.md §2)."""
+        s = self.sub
+        if self.tube.length is None:
+            object.__setattr__(
+                self, "tube", dataclasses.replace(self.tube, length=s.tail_length + s.head_length)
+            )
+        g = self.gaskets
+        if g.spacing is None:
+            spacing = (self.tube.length - 2 * g.first) / (np.ceil(g.count) - 1)
+            object.__setattr__(self, "gaskets", dataclasses.replace(g, spacing=spacing))
+        if self.uuv.volume is None:
+            rho = self.env.rho
+            total = self.uuv.mass + s.mass
+            volume = 0.0 if rho == 0 else total / rho - (s.volume if self.tube.flooded else 0.0)
+            object.__setattr__(self, "uuv", dataclasses.replace(self.uuv, volume=volume))
+
+    def validate(self):
+        s, t, g = self.sub, self.tube, self.gaskets
+        check(
+            "sub.radius",
+            s.radius,
+            bool(np.all(s.radius < t.radius)),
+            f"< tube.radius = {_show(t.radius)} m",
+        )
+        check(
+            "tube.length",
+            t.length,
+            bool(np.all(t.length > s.tail_length)),
+            f"> sub.tail_length = {_show(s.tail_length)} m (the locked sub-vehicle sits inside)",
+        )
+        gap = t.radius - s.radius
+        check(
+            "gaskets.preload",
+            g.preload,
+            bool(np.all(g.preload < t.radius)),
+            f"< tube.radius = {_show(t.radius)} m so the gasket keeps a length "
+            f"(natural length = tube.radius - sub.radius + preload, clearance {_show(gap)} m)",
+        )
+        last = g.first + (np.ceil(g.count) - 1) * g.spacing
+        check(
+            "gaskets.spacing",
+            g.spacing,
+            bool(np.all(last <= t.length + 1e-12)),
+            "small enough that every gasket sits inside the tube: gaskets.first + "
+            f"(count - 1) * spacing = {_show(last)} m must be <= tube.length = {_show(t.length)} m",
+        )
+        check(
+            "launch.time",
+            self.launch.time,
+            bool(np.all(self.launch.time < self.sim.duration)),
+            f"< sim.duration = {self.sim.duration:g} s",
+        )
+
+    @property
+    def natural_length(self):
+        """Gasket natural length l_e = R_la − R_s + δ0 [m]."""
+        return self.tube.radius - self.sub.radius + self.gaskets.preload

@@ -1,0 +1,82 @@
+"""Figures of one run: motion of both bodies, gasket compressions (paper Fig. 8)
+and the combined gasket forces (Fig. 9). Uses matplotlib's Agg backend."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _save(fig, path: Path):
+    from sepjax.io import atomic_write
+
+    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))
+    plt.close(fig)
+
+
+def motion(arrays, params, path: Path):
+    t, q = arrays["t"], arrays["q"]
+    fig, ax = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    rows = [
+        ("x_u [m]", q[:, 0]), ("y_u [m]", q[:, 1]), ("η1 UUV pitch [deg]", np.degrees(q[:, 2])),
+        ("x_s in tube [m]", q[:, 3]), ("y_s in tube [mm]", q[:, 4] * 1e3),
+        ("η2 sub pitch in tube [deg]", np.degrees(q[:, 5])),
+    ]  # fmt: skip
+    for a, (label, v) in zip(ax.flat, rows):
+        a.plot(t, v)
+        a.set_ylabel(label)
+        _stages(a, arrays)
+    for a in ax[1]:
+        a.set_xlabel("t [s]")
+    fig.suptitle("Motion of the UUV (top) and the sub-vehicle (bottom)")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _stages(ax, arrays):
+    st, t = arrays["stage"], arrays["t"]
+    for s in (2, 3):
+        idx = np.flatnonzero(st == s)
+        if idx.size:
+            ax.axvline(t[idx[0]], color="0.6", lw=0.8, ls="--")
+
+
+def compression(arrays, params, path: Path):
+    stage2 = arrays["stage"] == 2
+    disp = arrays["q"][:, 3] - float(params.sub.tail_length)
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
+    for a, side in zip(ax, ("left", "right")):
+        c = arrays[f"compression_{side}"] * 1e3
+        n = c.shape[1]
+        cmap = plt.get_cmap("viridis")
+        for i in range(n):
+            a.plot(disp[stage2], c[stage2, i], color=cmap(i / max(n - 1, 1)), lw=0.9)
+        a.set_title(f"{side} gaskets (colour: bottom → top)")
+        a.set_xlabel("sub-vehicle displacement in the tube γ_t [m]")
+    ax[0].set_ylabel("compression [mm]")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def forces(arrays, params, path: Path):
+    t = arrays["t"]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(t, arrays["force_left"] / 1e3, label="left F_L")
+    ax.plot(t, arrays["force_right"] / 1e3, label="right F_R")
+    _stages(ax, arrays)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("combined gasket force [kN]")
+    ax.legend()
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def write_all(out: Path, arrays, params):
+    motion(arrays, params, out / "motion.png")
+    compression(arrays, params, out / "compression.png")
+    forces(arrays, params, out / "forces.png")

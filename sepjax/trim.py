@@ -1,0 +1,78 @@
+"""Trim for constant-speed sailing (MODEL.md §6): Newton's method in JAX.
+
+Solves the stage-1 equations with every acceleration zero (and η̇1 = 0) for
+the engine thrust T [N], the elevator moment M_δe [N m] and the angle of
+attack α0 [rad] at the given speed U0 and pitch η10.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from sepjax.dynamics import Switches, vector_field
+from sepjax.integrate import initial_state
+
+
+class Trim(NamedTuple):
+    thrust: jnp.ndarray  # T [N]
+    elevator_moment: jnp.ndarray  # M_δe [N m]
+    alpha: jnp.ndarray  # α0 [rad]
+    residual: jnp.ndarray  # max |acceleration| of stage 1 at the solution [m/s², rad/s²]
+    iterations: jnp.ndarray
+
+
+def with_trim(params, x):
+    """``params`` with (thrust, elevator_moment, alpha) = x."""
+    uuv = params.uuv.replace(thrust=x[0], elevator_moment=x[1], alpha=x[2])
+    return params.replace(uuv=uuv)
+
+
+def stage1_residual(x, params):
+    """Stage-1 accelerations (ẍ_u, ÿ_u, η̈1) at t = 0 for trim unknowns x = (T, M_δe, α0)."""
+    p = with_trim(params, x)
+    locked = Switches(jnp.array(True), jnp.array(False), jnp.array(False))
+    ydot = vector_field(0.0, initial_state(p), (p, locked))
+    return ydot[6:9]
+
+
+@jax.jit
+def _newton(params, tol, max_iter):
+    jac = jax.jacfwd(stage1_residual)
+
+    def cond(state):
+        x, r, i = state
+        return (jnp.max(jnp.abs(r)) > tol) & (i < max_iter) & jnp.all(jnp.isfinite(x))
+
+    def body(state):
+        x, r, i = state
+        x = x - jnp.linalg.solve(jac(x, params), r)
+        return x, stage1_residual(x, params), i + 1
+
+    x0 = jnp.zeros(3)
+    x, r, i = jax.lax.while_loop(cond, body, (x0, stage1_residual(x0, params), 0))
+    return x, jnp.max(jnp.abs(r)), i
+
+
+def solve(params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
+    """Trim the UUV at ``params.uuv.speed`` and ``params.uuv.pitch``.
+
+    Raises ``ValueError`` naming the residual when Newton does not converge.
+    """
+    x, res, it = _newton(params, tol, max_iter)
+    if not bool(jnp.isfinite(res)) or float(res) > tol:
+        raise ValueError(
+            f"trim: Newton did not converge in {int(it)} iterations (residual "
+            f"{float(res):.3g} > {tol:g}); check uuv.speed, uuv.pitch and the coefficient "
+            "polynomials uuv.cl, uuv.cd, uuv.cm, or give uuv.alpha, uuv.thrust and "
+            "uuv.elevator_moment as numbers"
+        )
+    return Trim(x[0], x[1], x[2], res, it)
+
+
+def apply(params):
+    """``params`` trimmed, and the Trim."""
+    t = solve(params)
+    return with_trim(params, jnp.stack([t.thrust, t.elevator_moment, t.alpha])), t

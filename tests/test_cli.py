@@ -1,0 +1,62 @@
+"""The ``sepjax`` command line."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sepjax import cli
+
+SHORT = ["--set", "sim.duration=1.1", "--set", "sim.save_every=20"]
+
+
+def test_simulate_writes_every_output(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["simulate", "--out", str(out), *SHORT]) == 0
+    for name in ("trajectory.npz", "summary.json", "config.toml", "motion.png",
+                 "compression.png", "forces.png"):  # fmt: skip
+        assert (out / name).is_file(), name
+    z = np.load(out / "trajectory.npz")
+    assert set(z.files) == {"t", "q", "qdot", "stage", "compression_left", "compression_right",
+                            "force_left", "force_right"}  # fmt: skip
+    assert z["q"].shape == (len(z["t"]), 6) and z["compression_left"].shape == (len(z["t"]), 20)
+    assert z["force_left"].shape == z["t"].shape
+    s = json.loads((out / "summary.json").read_text())
+    for key in ("pitch_sub_deg", "pitch_uuv_deg", "peak_load_N", "peak_gasket_force_N",
+                "load_fluctuation_N", "max_compression_left_mm", "max_compression_right_mm",
+                "exit_time_s", "exit_speed_mps", "min_clearance_mm", "trim", "strikes"):  # fmt: skip
+        assert key in s, key
+    assert len(s["max_compression_left_mm"]) == 20
+    assert s["exit_time_s"] is not None and 0.5 < s["exit_time_s"] < 1.1
+    assert set(s["trim"]) == {"thrust_N", "elevator_moment_Nm", "alpha_deg"}
+    # The written config reruns to the same result.
+    again = tmp_path / "again"
+    assert cli.main(["simulate", str(out / "config.toml"), "--out", str(again), "--no-plots"]) == 0
+    np.testing.assert_allclose(
+        np.load(again / "trajectory.npz")["q"], z["q"], rtol=1e-12, atol=1e-12
+    )
+
+
+def test_trim_json(capsys):
+    assert cli.main(["trim", "--json"]) == 0
+    t = json.loads(capsys.readouterr().out)
+    assert t["thrust_N"] == pytest.approx(40.42, rel=1e-3)
+    assert t["elevator_moment_Nm"] == pytest.approx(4470.44, rel=1e-3)
+
+
+def test_bad_config_exits_2_with_one_line(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[gaskets]\nstiffnes = 1e5\n")
+    r = subprocess.run([sys.executable, "-m", "sepjax.cli", "trim", str(cfg)],
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert lines == ["sepjax: error: unknown key gaskets.stiffnes (did you mean 'stiffness'?)"]
+
+
+def test_out_refuses_a_non_empty_folder(tmp_path, capsys):
+    (tmp_path / "keep.txt").write_text("x")
+    assert cli.main(["simulate", "--out", str(tmp_path), *SHORT]) == 2
+    assert "not empty" in capsys.readouterr().err

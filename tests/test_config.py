@@ -1,0 +1,73 @@
+"""Config loading, overrides, validation messages, and the as-run round trip."""
+
+import tomllib
+
+import numpy as np
+import pytest
+import tomli_w
+
+from sepjax.config import Config, ConfigError, as_run, parse_override
+
+
+def error(*overrides, text=None):
+    with pytest.raises(ConfigError) as e:
+        if text is not None:
+            Config(tomllib.loads(text)).params()
+        else:
+            Config.load(None, list(overrides)).params()
+    msg = str(e.value)
+    assert "\n" not in msg
+    return msg
+
+
+@pytest.mark.parametrize(
+    "override, needle",
+    [
+        ("gaskets.stifness=1e5", "unknown key gaskets.stifness (did you mean 'stiffness'?)"),
+        ("uuv.mass=-5", "uuv.mass = -5.0: must be > 0 kg"),
+        ("gaskets.stiffness=0", "gaskets.stiffness = 0.0: must be > 0 N/m"),
+        ("gaskets.count=1", "gaskets.count = 1.0: must be >= 2"),
+        ("gaskets.count=41", "gaskets.count = 41.0: must be <= gaskets.max_count = 40"),
+        ("gaskets.spacing=0.3", "every gasket sits inside the tube"),
+        ("sub.radius=0.27", "sub.radius = 0.27: must be < tube.radius = 0.27 m"),
+        ('uuv.mass="heavy"', "uuv.mass = 'heavy': must be a number"),
+        ("gaskets.count=2.5", "gaskets.count = 2.5: must be an integer"),
+        ('sim.contact="soft"', "sim.contact = 'soft': must be 'smooth' or 'hard'"),
+        ("uuv.thrust=40", 'all three "trim"'),
+        ("uuv.cl=[]", "uuv.cl = []: must be a non-empty list of numbers"),
+        ("launch.time=3.0", "launch.time = 3.0: must be < sim.duration = 2 s"),
+    ],
+)
+def test_bad_values_give_one_line_naming_the_key(override, needle):
+    assert needle in error(override)
+
+
+def test_unknown_section_suggests_the_nearest():
+    assert "unknown section [gasket] (did you mean 'gaskets'?)" in error(text="[gasket]\ncount = 3")
+
+
+def test_override_values_are_toml_else_strings():
+    assert parse_override("gaskets.count=12") == ("gaskets", "count", 12)
+    assert parse_override("sim.contact=hard") == ("sim", "contact", "hard")
+    assert parse_override("uuv.cl=[0, 2]") == ("uuv", "cl", [0, 2])
+
+
+def test_derived_defaults_follow_the_other_values():
+    p, _ = Config.load(None, ["gaskets.count=10", "sub.head_length=2.0"]).params()
+    assert float(p.tube.length) == pytest.approx(0.8866 + 2.0)
+    assert float(p.gaskets.spacing) == pytest.approx((0.8866 + 2.0 - 0.2) / 9)
+    dry, _ = Config.load(None, ["tube.flooded=false"]).params()
+    assert float(dry.uuv.volume) == pytest.approx((5975 + 1195) / 1025)
+
+
+def test_config_as_run_reloads_to_the_same_parameters(tmp_path):
+    p, trim = Config.load(None, ["gaskets.count=14", "uuv.speed=1.5"]).params()
+    path = tmp_path / "config.toml"
+    path.write_text(tomli_w.dumps(as_run(p, trim)))
+    q, again = Config.load(path).params()
+    assert again is None  # the trim was written as numbers
+    import jax
+
+    # Angles travel in degrees, so they may come back one rounding (1e-16) apart.
+    for a, b in zip(jax.tree_util.tree_leaves(p), jax.tree_util.tree_leaves(q)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-15, atol=1e-30)

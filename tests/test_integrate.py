@@ -1,0 +1,85 @@
+"""RK4 rollout: convergence order, smooth → hard, recompilation, determinism."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from conftest import make_params
+
+from sepjax import integrate
+from sepjax.dynamics import Switches, vector_field_aux
+
+
+def _window(params, y0, dt, t_span):
+    """Integrate stage 2 with the thrust on from y0 for t_span; also return every
+    step's Aux so the test can check that no contact switches."""
+    sw = Switches(jnp.array(False), jnp.array(True), jnp.array(False))
+    n = int(round(t_span / dt))
+
+    @jax.jit
+    def run(y0, dt):
+        def body(y, k):
+            y, aux = integrate.rk4_step(vector_field_aux, k * dt, y, dt, (params, sw))
+            return y, aux
+
+        return jax.lax.scan(body, y0, jnp.arange(n))
+
+    return run(y0, dt)
+
+
+def test_rk4_fourth_order_on_a_window_without_switching():
+    params = make_params('sim.contact="hard"', "sim.duration=0.6")
+    tr = integrate.simulate(params).trajectory
+    i = int(np.argmax(np.asarray(tr.stage) == 2))
+    y0 = tr.y[i]  # the state at the lock release
+    t_span, dts = 0.005, [5e-4, 2.5e-4, 1.25e-4]
+    ref, aux = _window(params, y0, dts[-1] / 16, t_span)
+    # The window must not switch: every slot keeps its side of each step.
+    s = params.sub
+    for d, xi in ((aux.delta_left, aux.xi_left), (aux.delta_right, aux.xi_right)):
+        real = np.arange(params.gaskets.max_count) < 20
+        assert np.all(np.asarray(d)[:, real] > 0)
+        inside = (np.asarray(xi) > -s.tail_length) & (np.asarray(xi) < s.head_length)
+        assert np.all(inside == inside[0])
+    errors = [float(jnp.max(jnp.abs(_window(params, y0, dt, t_span)[0] - ref))) for dt in dts]
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((orders > 3.5) & (orders < 4.5)), (errors, orders)
+
+
+def test_smooth_mode_converges_to_hard_mode():
+    hard = integrate.simulate(make_params('sim.contact="hard"')).metrics
+    n = 20
+    ref = np.concatenate([hard.max_comp_left[:n], hard.max_comp_right[:n], [hard.pitch_sub]])
+    diffs = []
+    for k in range(4):
+        p = make_params(f"sim.eps_compression={1e-5 / 10**k}", f"sim.eps_station={5e-3 / 10**k}")
+        m = integrate.simulate(p).metrics
+        got = np.concatenate([m.max_comp_left[:n], m.max_comp_right[:n], [m.pitch_sub]])
+        diffs.append(np.max(np.abs(got - ref) / ref))
+    assert all(b < a for a, b in zip(diffs, diffs[1:])), diffs
+    assert diffs[-1] < 0.01, diffs
+
+
+def test_new_values_of_the_same_shapes_do_not_recompile():
+    base = make_params("sim.duration=0.6")
+    integrate.simulate(base)
+    before = integrate._simulate_jit._cache_size()
+    for k in (2.5e5, 1e6):
+        g = base.gaskets.replace(stiffness=k, count=12.0, spacing=0.25)
+        integrate.simulate(base.replace(gaskets=g, env=base.env.replace(rho=1000.0)))
+    assert integrate._simulate_jit._cache_size() == before
+
+
+def test_same_config_gives_bit_identical_results():
+    p = make_params("sim.duration=0.7")
+    a = integrate.simulate(p)
+    b = integrate.simulate(p)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_saved_samples_span_the_run():
+    p = make_params("sim.duration=0.6", "sim.save_every=20")
+    tr = integrate.simulate(p).trajectory
+    assert tr.t.shape == (6000 // 20 + 1,)
+    np.testing.assert_allclose(np.asarray(tr.t)[[0, -1]], [0.0, 0.6], atol=1e-12)
+    assert set(np.unique(np.asarray(tr.stage))) == {1, 2}

@@ -1,0 +1,39 @@
+"""Trim (MODEL.md §6) against the paper's Table 2, and stage-1 equilibrium."""
+
+import numpy as np
+import pytest
+from conftest import make_params
+
+from sepjax import integrate, trim
+from sepjax.dynamics import Switches, vector_field
+
+
+def test_trim_matches_table_2():
+    t = trim.solve(make_params())
+    assert float(t.thrust) == pytest.approx(40.42, rel=1e-3)
+    assert float(t.elevator_moment) == pytest.approx(4470.44, rel=1e-3)
+    assert abs(float(t.alpha)) < 1e-9
+
+
+def test_stage1_at_trim_stays_in_equilibrium():
+    p = make_params("sim.duration=0.6")
+    tr = integrate.simulate(p).trajectory
+    sw = Switches(np.array(True), np.array(False), np.array(False))
+    for y in np.asarray(tr.y)[np.asarray(tr.stage) == 1]:
+        acc = np.asarray(vector_field(0.0, y, (p, sw)))[6:]
+        assert np.max(np.abs(acc)) < 1e-9
+
+
+def test_trim_at_another_speed_and_pitch_balances_the_uuv():
+    p = make_params("uuv.speed=2.0", "uuv.pitch=-5.0", "env.rho=1000")
+    sw = Switches(np.array(True), np.array(False), np.array(False))
+    acc = np.asarray(vector_field(0.0, integrate.initial_state(p), (p, sw)))[6:]
+    assert np.max(np.abs(acc)) < 1e-9
+    assert float(p.uuv.thrust) > 40.42  # drag grows with speed
+
+
+def test_trim_that_cannot_converge_says_so():
+    p = make_params("uuv.cl=[5.0]", "uuv.cd=[0.0]", "uuv.cm=[0.0]", "uuv.alpha=0",
+                    "uuv.thrust=0", "uuv.elevator_moment=0")  # fmt: skip
+    with pytest.raises(ValueError, match="did not converge"):
+        trim.solve(p)
