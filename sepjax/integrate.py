@@ -103,12 +103,12 @@ def rollout(params, y0=None, *, progress=None) -> Result:
     """Integrate one separation; pure and traceable.
 
     ``y0`` defaults to ``initial_state(params)``. ``progress`` is an optional
-    host callback ``progress(done_steps)`` called about 50 times per run.
+    host callback ``progress(done_steps)`` called about 25 times per run.
     """
     y0 = initial_state(params) if y0 is None else y0
     every = params.sim.save_every
     n_chunks = params.sim.n_steps // every
-    tick = max(1, n_chunks // 50)
+    tick = max(1, n_chunks // 25)
     carry = Carry(jnp.zeros((), jnp.int64), y0, jnp.zeros((), bool), mx.init(params, y0))
 
     def chunk(carry, i):
