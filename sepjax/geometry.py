@@ -66,9 +66,9 @@ def compressions(x_s, y_s, eta2, x_i, params):
     r_la, r_s = params.tube.radius, params.sub.radius
     l_e = params.natural_length
     t2, c2 = jnp.tan(eta2), jnp.cos(eta2)
-    lever = (x_i - x_s) * t2 + r_s / c2
-    delta_l = l_e - r_la + y_s + lever
-    delta_r = l_e - r_la - y_s - (x_i - x_s) * t2 + r_s / c2
+    rise = (x_i - x_s) * t2  # axis height at x_C = x_i above y_s
+    delta_l = l_e - r_la + y_s + rise + r_s / c2
+    delta_r = l_e - r_la - y_s - rise + r_s / c2
     along = (x_i - x_s) / c2
     xi_l = along + r_s * t2
     xi_r = along - r_s * t2

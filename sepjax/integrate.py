@@ -156,8 +156,9 @@ def simulate(params, *, progress: bool = False) -> Result:
 
     def advance(done):
         done = int(np.asarray(done))
-        bar.update(done - state["done"])
-        state["done"] = done
+        if done > state["done"]:  # host callbacks may arrive out of order
+            bar.update(done - state["done"])
+            state["done"] = done
 
     try:
         result = _simulate_jit(params, progress=_Progress(advance))
