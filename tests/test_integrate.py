@@ -36,7 +36,7 @@ def test_rk4_fourth_order_on_a_window_without_switching():
     # The window must not switch: every slot keeps its side of each step.
     s = params.sub
     for d, xi in ((aux.delta_left, aux.xi_left), (aux.delta_right, aux.xi_right)):
-        real = np.arange(params.gaskets.max_count) < 20
+        real = np.arange(params.gaskets.max_count) < int(params.gaskets.count)
         assert np.all(np.asarray(d)[:, real] > 0)
         inside = (np.asarray(xi) > -s.tail_length) & (np.asarray(xi) < s.head_length)
         assert np.all(inside == inside[0])
