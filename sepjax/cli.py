@@ -77,11 +77,15 @@ def _simulate_cmd(args) -> int:
     m = result.metrics
     if not bool(result.ok):
         y = np.asarray(m.last_finite_state)
+
+        def vec(v):
+            return np.array2string(v, precision=6, max_line_width=10**6)
+
         print(
             f"sepjax: numerical failure: the state is not finite at t = {float(m.nonfinite_time):.6g} s "
             f"(stage {int(m.last_finite_stage)}); last finite state at t = "
-            f"{float(m.last_finite_time):.6g} s: q = {np.array2string(y[:6], precision=6)}, "
-            f"qdot = {np.array2string(y[6:], precision=6)}; try a smaller sim.dt",
+            f"{float(m.last_finite_time):.6g} s: q = {vec(y[:6])}, qdot = {vec(y[6:])}; "
+            "try a smaller sim.dt",
             file=sys.stderr,
         )
         return EXIT_NUMERICAL

@@ -60,3 +60,17 @@ def test_out_refuses_a_non_empty_folder(tmp_path, capsys):
     (tmp_path / "keep.txt").write_text("x")
     assert cli.main(["simulate", "--out", str(tmp_path), *SHORT]) == 2
     assert "not empty" in capsys.readouterr().err
+
+
+def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
+    """RK4 at dt = 0.01 s is unstable on 5e7 N/m gaskets (ω dt ≈ 13 > 2.8)."""
+    args = ["--set", "sim.dt=0.01", "--set", "sim.save_every=1", "--set", "sim.duration=1.5",
+            "--set", "gaskets.stiffness=5e7"]  # fmt: skip
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "sepjax.cli", "simulate", "--out", str(out), *args],
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 3
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("sepjax:")]
+    assert len(lines) == 1 and "not finite at t = 0.5" in lines[0] and "(stage 2)" in lines[0]
+    assert "last finite state" in lines[0]
+    assert not out.exists()  # nothing untrustworthy is written

@@ -36,6 +36,8 @@ def error(*overrides, text=None):
         ("uuv.thrust=40", 'all three "trim"'),
         ("uuv.cl=[]", "uuv.cl = []: must be a non-empty list of numbers"),
         ("launch.time=3.0", "launch.time = 3.0: must be < sim.duration = 2 s"),
+        ("uuv.mass=nan", "uuv.mass = nan: must be a finite number"),
+        ("gaskets.stiffness=inf", "gaskets.stiffness = inf: must be a finite number"),
     ],
 )
 def test_bad_values_give_one_line_naming_the_key(override, needle):
