@@ -109,7 +109,7 @@ def interaction(q, params, switches: Switches, smooth: bool):
 def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment):
     """Newton–Euler for each body (eq 36): q̈ and the Aux."""
     m_u, m_s = params.uuv.mass, params.sub.mass
-    eta1, x_s, y_s, eta2 = q[2], q[3], q[4], q[5]
+    eta1, x_s, eta2 = q[2], q[3], q[5]
     w1 = qd[2]
     f_int, m_int_sub, m_int_uuv, aux = interaction(q, params, switches, smooth)
 
@@ -124,7 +124,7 @@ def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment
     a_s = (g_s + h_force + b_force + f_int) / m_s
 
     xd_s, yd_s = qd[3], qd[4]
-    px, py = params.tube.x - y_s, params.tube.y + x_s
+    px, py = sub_centroid_b(q, params)
     known = jnp.stack(
         [
             -2 * w1 * xd_s - eta1_dd * py - w1**2 * px,
