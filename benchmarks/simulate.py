@@ -10,9 +10,11 @@ import statistics
 import time
 
 import jax
+import jax.numpy as jnp
 
 from sepjax.config import Config
 from sepjax.integrate import _simulate_jit, simulate
+from sepjax.metrics import DEFAULT_TEMPERATURE
 
 
 def timed(fn):
@@ -28,7 +30,7 @@ def main():
     for mode in ("smooth", "hard"):
         params, _ = Config.load(None, [f'sim.contact="{mode}"']).params()
         t0 = time.perf_counter()
-        _simulate_jit.lower(params).compile()
+        _simulate_jit.lower(params, tuple(jnp.asarray(v) for v in DEFAULT_TEMPERATURE)).compile()
         compile_s = time.perf_counter() - t0
         simulate(params)
         simulate(params, progress=True)

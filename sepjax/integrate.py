@@ -85,12 +85,12 @@ class Carry(NamedTuple):
     acc: mx.Acc
 
 
-def _step(carry: Carry, params):
+def _step(carry: Carry, params, temperature):
     dt = params.sim.dt
     t = carry.k * dt
     sw = switches_at(carry.k, carry.y, carry.latched, params)
     y_next, aux = rk4_step(vector_field_aux, t, carry.y, dt, (params, sw))
-    acc = mx.update(carry.acc, t, carry.y, sw, carry.latched, aux, params)
+    acc = mx.update(carry.acc, t, carry.y, sw, carry.latched, aux, params, temperature)
     return Carry(carry.k + 1, y_next, sw.latched, acc), (sw, aux)
 
 
@@ -99,26 +99,40 @@ def _sample(t, y, sw, aux):
             jnp.sum(aux.force_left), jnp.sum(aux.force_right))  # fmt: skip
 
 
-def rollout(params, y0=None, *, progress=None) -> Result:
+def rollout(params, y0=None, *, temperature=None, progress=None) -> Result:
     """Integrate one separation; pure and traceable.
 
-    ``y0`` defaults to ``initial_state(params)``. ``progress`` is an optional
-    host callback ``progress(done_steps)`` called about 25 times per run.
+    ``y0`` defaults to ``initial_state(params)``. ``temperature`` is (τ_P [rad],
+    τ_F [N]) of the smooth maxima in the metrics (default
+    ``metrics.DEFAULT_TEMPERATURE``). ``progress`` is an optional host callback
+    ``progress(done_steps)`` called about 25 times per run.
+
+    Reverse-mode memory is bounded: each block of ``sim.save_every`` steps is
+    rematerialised (``jax.checkpoint``), so a gradient stores one carry per
+    saved sample rather than every RK4 stage of every step.
     """
     y0 = initial_state(params) if y0 is None else y0
+    temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     every = params.sim.save_every
     n_chunks = params.sim.n_steps // every
     tick = max(1, n_chunks // 25)
     carry = Carry(jnp.zeros((), jnp.int64), y0, jnp.zeros((), bool), mx.init(params, y0))
 
+    @jax.checkpoint
+    def block(carry, params, temperature):
+        carry, (sw, aux) = _step(carry, params, temperature)
+        if every > 1:
+
+            def one(c, _):
+                return _step(c, params, temperature)[0], None
+
+            carry = jax.lax.scan(one, carry, None, every - 1)[0]
+        return carry, (sw, aux)
+
     def chunk(carry, i):
         t = carry.k * params.sim.dt
         y = carry.y
-        carry, (sw, aux) = _step(carry, params)
-        if every > 1:
-            carry = jax.lax.scan(lambda c, _: (_step(c, params)[0], None), carry, None, every - 1)[
-                0
-            ]
+        carry, (sw, aux) = block(carry, params, temperature)
         if progress is not None:
             jax.lax.cond(
                 (i + 1) % tick == 0,
@@ -133,22 +147,24 @@ def rollout(params, y0=None, *, progress=None) -> Result:
     _, aux = vector_field_aux(carry.k * params.sim.dt, carry.y, (params, sw))
     last = _sample(carry.k * params.sim.dt, carry.y, sw, aux)
     samples = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[None]]), samples, last)
-    return Result(Trajectory(*samples), carry.acc.m, carry.y)
+    return Result(Trajectory(*samples), mx.finish(carry.acc, temperature), carry.y)
 
 
 @functools.partial(jax.jit, static_argnames=("progress",))
-def _simulate_jit(params, progress=None):
-    return rollout(params, progress=progress)
+def _simulate_jit(params, temperature, progress=None):
+    return rollout(params, temperature=temperature, progress=progress)
 
 
-def simulate(params, *, progress: bool = False) -> Result:
+def simulate(params, *, temperature=None, progress: bool = False) -> Result:
     """Compile (once per static configuration) and run ``rollout``.
 
     With ``progress`` a tqdm bar shows the steps done once the run has taken
     more than two seconds.
     """
+    temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
+    temperature = tuple(jnp.asarray(v, jnp.float64) for v in temperature)
     if not progress:
-        return _simulate_jit(params)
+        return _simulate_jit(params, temperature)
     from tqdm.auto import tqdm
 
     bar = tqdm(total=params.sim.n_steps, unit="step", delay=2.0, desc="simulate", leave=False)
@@ -161,7 +177,7 @@ def simulate(params, *, progress: bool = False) -> Result:
             state["done"] = done
 
     try:
-        result = _simulate_jit(params, progress=_Progress(advance))
+        result = _simulate_jit(params, temperature, progress=_Progress(advance))
         jax.block_until_ready(result)
     finally:
         bar.close()

@@ -33,7 +33,8 @@ class Metrics(NamedTuple):
     exit_speed: jnp.ndarray  # tail speed along the tube axis then
     wall_time: jnp.ndarray  # first gasket compressed past l_e (NaN: never)
     wall_side: jnp.ndarray  # 0 left, 1 right
-    wall_gasket: jnp.ndarray  # slot index, 0-based
+    wall_gasket: jnp.ndarray  # slot index, 0-based, of a gasket past l_e then (−1: none)
+    wall_x: jnp.ndarray  # tube station of the touch [m]
     lip_time: jnp.ndarray
     lip_side: jnp.ndarray
     bottom_time: jnp.ndarray  # tail reaches the tube bottom before exit
@@ -42,6 +43,13 @@ class Metrics(NamedTuple):
     last_finite_time: jnp.ndarray
     last_finite_state: jnp.ndarray  # (12,)
     last_finite_stage: jnp.ndarray
+    soft_pitch: jnp.ndarray  # smooth max of |η2| over stage 2 (see ``finish``)
+    soft_load: jnp.ndarray  # smooth max of max(F_L, F_R) over stage 2
+    stage2_duration: jnp.ndarray  # [s]
+
+
+# Temperatures of the smooth maxima: (pitch [rad], load [N]).
+DEFAULT_TEMPERATURE = (1e-4, 100.0)
 
 
 class Acc(NamedTuple):
@@ -49,6 +57,8 @@ class Acc(NamedTuple):
     prev_force_right: jnp.ndarray
     prev_tail: jnp.ndarray
     prev_tail_speed: jnp.ndarray
+    lse_pitch: jnp.ndarray  # log Σ Δt exp(|η2|/τ_P) over stage-2 steps
+    lse_load: jnp.ndarray
 
 
 def init(params, y0) -> Acc:
@@ -58,11 +68,26 @@ def init(params, y0) -> Acc:
     m = Metrics(
         pitch_sub=z, pitch_uuv=z, peak_load=z, peak_gasket_force=z, load_fluctuation=z,
         max_comp_left=jnp.zeros(n), max_comp_right=jnp.zeros(n), min_clearance=jnp.full((), jnp.inf),
-        exit_time=nan, exit_speed=nan, wall_time=nan, wall_side=z - 1, wall_gasket=z - 1,
+        exit_time=nan, exit_speed=nan, wall_time=nan, wall_side=z - 1, wall_gasket=z - 1, wall_x=nan,
         lip_time=nan, lip_side=z - 1, bottom_time=nan, return_time=nan, nonfinite_time=nan,
         last_finite_time=z, last_finite_state=y0, last_finite_stage=z + 1,
+        soft_pitch=nan, soft_load=nan, stage2_duration=z,
     )  # fmt: skip
-    return Acc(m, nan, nan, nan)
+    return Acc(m, nan, nan, nan, z - jnp.inf, z - jnp.inf)
+
+
+def _body_gap(x_s, y_s, eta2, params, *, left: bool):
+    """Smallest wall gap of one side of the body inside the tube, and its station [m]."""
+    s, length = params.sub, params.tube.length
+    c2, t2 = jnp.cos(eta2), jnp.tan(eta2)
+    off = -s.radius * t2 if left else s.radius * t2  # surface-line station shift
+    ends = x_s + (jnp.stack([-s.tail_length, s.head_length]) + off) * c2
+    inside = ends[0] < length
+    stations = jnp.clip(ends, 0.0, length)
+    dl, dr, _, _ = geo.compressions(x_s, y_s, eta2, stations, params)
+    gaps = params.natural_length - (dl if left else dr)
+    i = jnp.argmin(gaps)
+    return jnp.where(inside, gaps[i], jnp.inf), stations[i]
 
 
 def _first(old_time, happens, t):
@@ -74,7 +99,7 @@ def stage_label(switches):
     return jnp.where(switches.locked, 1, jnp.where(switches.latched, 3, 2))
 
 
-def update(acc: Acc, t, y, switches, latched_before, aux, params) -> Acc:
+def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -> Acc:
     """Fold the state at the start of one RK4 step into the accumulators."""
     m = acc.m
     s, tube, g = params.sub, params.tube, params.gaskets
@@ -90,25 +115,31 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params) -> Acc:
     def smax(old, new):
         return jnp.where(stage2, jnp.maximum(old, new), old)
 
-    # Geometric (hard) findings, whatever the contact mode.
+    # Geometric (hard) findings, whatever the contact mode. The wall gap along a
+    # side of the body is linear in the tube station, so its minimum over the part
+    # inside the tube sits at an end of that part: the tail corner or the head
+    # corner, or the lip where the body crosses it. Gasket stations are checked
+    # too, to name the gasket that bottoms out.
     l_e = params.natural_length
     real = geo.slot_weights(g) > 0.5
     on_l = real & (aux.xi_left > -s.tail_length) & (aux.xi_left < s.head_length)
     on_r = real & (aux.xi_right > -s.tail_length) & (aux.xi_right < s.head_length)
     gap_l = jnp.where(on_l, l_e - aux.delta_left, jnp.inf)
     gap_r = jnp.where(on_r, l_e - aux.delta_right, jnp.inf)
+    body_l, station_l = _body_gap(x_s, y_s, eta2, params, left=True)
+    body_r, station_r = _body_gap(x_s, y_s, eta2, params, left=False)
+    clearance = jnp.minimum(
+        jnp.minimum(jnp.min(gap_l), jnp.min(gap_r)), jnp.minimum(body_l, body_r)
+    )
     lip_dl, lip_dr, lip_xl, lip_xr = geo.compressions(x_s, y_s, eta2, tube.length, params)
     lip_on_l = (lip_xl > -s.tail_length) & (lip_xl < s.head_length)
     lip_on_r = (lip_xr > -s.tail_length) & (lip_xr < s.head_length)
-    lip_gap_l = jnp.where(lip_on_l, l_e - lip_dl, jnp.inf)
-    lip_gap_r = jnp.where(lip_on_r, l_e - lip_dr, jnp.inf)
-    clearance = jnp.minimum(
-        jnp.minimum(jnp.min(gap_l), jnp.min(gap_r)), jnp.minimum(lip_gap_l, lip_gap_r)
-    )
-    wall_l, wall_r = jnp.min(gap_l) < 0, jnp.min(gap_r) < 0
+    lip_l = lip_on_l & (l_e - lip_dl < 0)
+    lip_r = lip_on_r & (l_e - lip_dr < 0)
+    wall_l, wall_r = body_l < 0, body_r < 0
     wall_now = stage2 & (wall_l | wall_r) & jnp.isnan(m.wall_time)
-    wall_index = jnp.where(wall_l, jnp.argmin(gap_l), jnp.argmin(gap_r))
-    lip_l, lip_r = lip_gap_l < 0, lip_gap_r < 0
+    gasket_gap = jnp.where(wall_l, gap_l, gap_r)
+    wall_index = jnp.where(jnp.min(gasket_gap) < 0, jnp.argmin(gasket_gap), -1)
     lip_now = stage2 & (lip_l | lip_r) & jnp.isnan(m.lip_time)
 
     tail = geo.tail_station(x_s, eta2, params)
@@ -136,6 +167,7 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params) -> Acc:
         wall_time=jnp.where(wall_now, t, m.wall_time),
         wall_side=jnp.where(wall_now, jnp.where(wall_l, 0, 1), m.wall_side),
         wall_gasket=jnp.where(wall_now, wall_index, m.wall_gasket),
+        wall_x=jnp.where(wall_now, jnp.where(wall_l, station_l, station_r), m.wall_x),
         lip_time=jnp.where(lip_now, t, m.lip_time),
         lip_side=jnp.where(lip_now, jnp.where(lip_l, 0, 1), m.lip_side),
         bottom_time=_first(m.bottom_time, stage2 & (tail < 0), t),
@@ -144,9 +176,32 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params) -> Acc:
         last_finite_time=jnp.where(finite, t, m.last_finite_time),
         last_finite_state=jnp.where(finite, y, m.last_finite_state),
         last_finite_stage=jnp.where(finite, stage_label(switches), m.last_finite_stage),
+        stage2_duration=m.stage2_duration + jnp.where(stage2, params.sim.dt, 0.0),
     )  # fmt: skip
     prev_fr = jnp.where(stage2, f_r, acc.prev_force_right)
-    return Acc(m, prev_fr, tail, tail_speed)
+    tau_p, tau_f = temperature
+    log_dt = jnp.log(params.sim.dt)
+    lse_p = jnp.where(
+        stage2, jnp.logaddexp(acc.lse_pitch, log_dt + jnp.abs(eta2) / tau_p), acc.lse_pitch
+    )
+    lse_f = jnp.where(stage2, jnp.logaddexp(acc.lse_load, log_dt + load / tau_f), acc.lse_load)
+    return Acc(m, prev_fr, tail, tail_speed, lse_p, lse_f)
+
+
+def finish(acc: Acc, temperature) -> Metrics:
+    """Close the accumulators: the smooth maxima of MODEL.md §9.
+
+    P = τ_P log((1/T₂) ∫ exp(|η2|/τ_P) dt) over stage 2 (time-weighted, so it
+    does not depend on Δt as Δt → 0). P lies between the mean and the maximum of
+    |η2| and tends to the maximum as τ_P → 0; likewise F with τ_F.
+    """
+    tau_p, tau_f = temperature
+    m = acc.m
+    has = m.stage2_duration > 0
+    log_t2 = jnp.log(jnp.where(has, m.stage2_duration, 1.0))
+    soft_p = jnp.where(has, tau_p * (acc.lse_pitch - log_t2), jnp.nan)
+    soft_f = jnp.where(has, tau_f * (acc.lse_load - log_t2), jnp.nan)
+    return m._replace(soft_pitch=soft_p, soft_load=soft_f)
 
 
 def _opt(x, scale=1.0):
@@ -159,10 +214,11 @@ def strikes(m: Metrics, params) -> list[dict]:
     out = []
     if np.isfinite(m.wall_time):
         i = int(m.wall_gasket)
-        x_i = float(params.gaskets.first + i * params.gaskets.spacing)
+        what = "the sub-vehicle touches the tube wall"
+        if i >= 0:
+            what += f" (gasket {i + 1} is compressed past its natural length)"
         out.append({"kind": "wall", "time_s": float(m.wall_time), "side": SIDES[int(m.wall_side)],
-                    "gasket": i + 1, "x_m": x_i,
-                    "what": "a gasket is compressed past its natural length: the sub-vehicle touches the tube wall"})  # fmt: skip
+                    "gasket": i + 1 if i >= 0 else None, "x_m": float(m.wall_x), "what": what})  # fmt: skip
     if np.isfinite(m.lip_time):
         out.append({"kind": "lip", "time_s": float(m.lip_time), "side": SIDES[int(m.lip_side)],
                     "x_m": float(params.tube.length), "what": "the sub-vehicle touches the tube lip"})  # fmt: skip

@@ -367,7 +367,9 @@ class Params:
             f"< tube.radius = {_show(t.radius)} m so the gasket keeps a length "
             f"(natural length = tube.radius - sub.radius + preload, clearance {_show(gap)} m)",
         )
-        last = g.first + (np.ceil(g.count) - 1) * g.spacing
+        # The n-th gasket (MODEL.md §8); a relaxed count puts it at x_1 + (n − 1) Δl.
+        n_last = g.count if g.relaxed else np.ceil(g.count)
+        last = g.first + (n_last - 1) * g.spacing
         check(
             "gaskets.spacing",
             g.spacing,

@@ -14,3 +14,13 @@ def make_params(*overrides, **kw):
 @pytest.fixture(scope="session")
 def hard_params():
     return make_params('sim.contact="hard"', "sim.duration=1.2")
+
+
+# A shortened paper case for the optimiser tests: 0.05 s of stage 1, exit near
+# 0.56 s, 2800 RK4 steps of 0.25 ms.
+SHORT = ("sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4")
+
+
+@pytest.fixture(scope="session")
+def short_params():
+    return make_params(*SHORT)

@@ -1,0 +1,87 @@
+"""Benchmark of one gradient of J on the default case (2 s, 20 000 steps).
+
+Not a test. In one process: the smooth forward rollout, J's gradient in
+forward mode (what the optimiser uses) and in reverse mode through the
+checkpointed scan; compile times and medians. With --rss each case also runs
+alone in a fresh process that reports its peak resident memory (compile and
+run; the baseline's J is compiled in each process too):
+    python benchmarks/gradient.py [--repeat N] [--rss]
+"""
+
+import argparse
+import resource
+import statistics
+import subprocess
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+
+jax.config.update("jax_enable_x64", True)
+
+from sepjax import design as dz  # noqa: E402
+from sepjax import objective as ob  # noqa: E402
+from sepjax.config import Config  # noqa: E402
+from sepjax.integrate import rollout  # noqa: E402
+
+
+def timed(fn, *args):
+    t = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    return time.perf_counter() - t
+
+
+def peak_rss_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def rss_of(index):
+    out = subprocess.run([sys.executable, __file__, "--only", str(index)], check=True,
+                         capture_output=True, text=True).stdout  # fmt: skip
+    return float(out.split()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--rss", action="store_true")
+    ap.add_argument("--only", type=int, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    base, _ = Config.load(None, []).params()
+    params = ob.with_mode(base, "smooth")
+    obj = ob.baseline(base, 0.5)
+    d = dz.of_params(params)
+    d = dz.Design(*(jnp.asarray(getattr(d, k)) for k in dz.NAMES))
+    cases = {
+        "forward rollout (trajectory + metrics)": jax.jit(lambda d: rollout(dz.apply(params, d))),
+        "J only": jax.jit(lambda d: ob.terms(d, params, obj).objective),
+        "J + gradient, forward mode (optimiser)": jax.jit(
+            lambda d: ob.value_and_grad(d, params, obj)
+        ),
+        "J + gradient, reverse mode (jax.grad)": jax.jit(
+            jax.value_and_grad(lambda d: ob.terms(d, params, obj).objective)
+        ),
+    }
+    if args.only is not None:
+        jax.block_until_ready(list(cases.values())[args.only](d))
+        print(peak_rss_mb())
+        return
+    compiled, rows = {}, []
+    for i, (name, fn) in enumerate(cases.items()):
+        t0 = time.perf_counter()
+        compiled[name] = fn.lower(d).compile()
+        rows.append([name, time.perf_counter() - t0, [], rss_of(i) if args.rss else float("nan")])
+        compiled[name](d)
+    for _ in range(args.repeat):  # interleaved, so machine noise hits every case alike
+        for row in rows:
+            row[2].append(timed(compiled[row[0]], d))
+    fwd = statistics.median(rows[0][2])
+    print(f"{'case':42s} {'compile s':>9s} {'median s':>9s} {'× forward':>9s} {'peak RSS MB':>11s}")
+    for name, c, ts, mem in rows:
+        m = statistics.median(ts)
+        print(f"{name:42s} {c:9.2f} {m:9.3f} {m / fwd:9.2f} {mem:11.0f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,275 @@
+"""``python -m optimize``: tune the gasket design (k_e, n, Δl) against J (MODEL.md §9).
+
+python -m optimize [CONFIG] --weight W --steps N --out DIR [--set section.key=value ...]
+python -m optimize [CONFIG] --weight W --evaluate [--design stiffness=..,count=..,spacing=..] [--json]
+python -m optimize [CONFIG] --pareto K --steps N --out DIR
+python -m optimize --resume DIR [--steps N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from optimize import loop, store
+from sepjax import design as dz
+from sepjax import metrics as mx
+from sepjax import objective as ob
+from sepjax.cli import EXIT_USAGE, _out_dir
+from sepjax.config import Config, ConfigError, as_run
+
+PAPER_STIFFNESS = (2.5e5, 5e5, 1e6)  # §4.2, n = 20
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m optimize", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    ap.add_argument("config", nargs="?", help="TOML config file (default: the paper case)")
+    ap.add_argument("--set", dest="overrides", action="append", default=[],
+                    metavar="SECTION.KEY=VALUE", help="override one config key (repeatable)")  # fmt: skip
+    ap.add_argument("--weight", type=float, help="w in [0, 1]: 1 weighs pitch only, 0 load only")
+    ap.add_argument("--steps", type=int, help="optimiser steps (default 100)")
+    ap.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
+    ap.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    ap.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
+    ap.add_argument("--evaluate", action="store_true", help="print J and its gradient only")
+    ap.add_argument("--design", help="with --evaluate: stiffness=..,count=..,spacing=..")
+    ap.add_argument("--json", action="store_true", help="with --evaluate: print JSON")
+    ap.add_argument("--pareto", type=int, metavar="K", help="K weights in [0, 1], vmapped")
+    ap.add_argument("--lr", type=float, default=0.1,
+                    help="Adam step size on the unconstrained design (default 0.1)")  # fmt: skip
+    ap.add_argument("--count-width", type=float, default=0.25,
+                    help="τ_n of the relaxed count (MODEL.md §8, default 0.25)")  # fmt: skip
+    ap.add_argument("--temperature", type=float, default=ob.DEFAULT_TEMPERATURE,
+                    help="smooth-max temperature as a fraction of the baseline maxima (default 0.01)")  # fmt: skip
+    ap.add_argument("--checkpoint-every", type=int, default=5, metavar="N",
+                    help="write a checkpoint every N steps (default 5)")  # fmt: skip
+    ap.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    return ap
+
+
+def _bad(name, value, allowed):
+    raise ConfigError(f"{name} = {value!r}: must be {allowed}")
+
+
+def _check_args(a):
+    if a.weight is not None and not (math.isfinite(a.weight) and 0 <= a.weight <= 1):
+        _bad("--weight", a.weight, "in [0, 1]")
+    if a.steps is not None and a.steps < 1:
+        _bad("--steps", a.steps, "an integer >= 1")
+    if not (math.isfinite(a.lr) and a.lr > 0):
+        _bad("--lr", a.lr, "> 0")
+    if not (math.isfinite(a.count_width) and a.count_width > 0):
+        _bad("--count-width", a.count_width, "> 0")
+    if not (math.isfinite(a.temperature) and 0 < a.temperature <= 1):
+        _bad("--temperature", a.temperature, "in (0, 1]")
+    if a.checkpoint_every < 1:
+        _bad("--checkpoint-every", a.checkpoint_every, "an integer >= 1")
+    if a.pareto is not None and a.pareto < 2:
+        _bad("--pareto", a.pareto, "an integer >= 2")
+    if a.resume is None and a.pareto is None and a.weight is None:
+        raise ConfigError("--weight: required (a number in [0, 1]) unless --pareto or --resume")
+
+
+def parse_design(text: str | None, base) -> dz.Design:
+    d = dz.of_params(base).as_dict()
+    if text:
+        for item in text.split(","):
+            key, _, value = item.partition("=")
+            key = key.strip()
+            if key not in dz.NAMES:
+                raise ConfigError(f"--design {key!r}: unknown; use stiffness, count, spacing")
+            try:
+                d[key] = float(value)
+            except ValueError:
+                raise ConfigError(f"--design {key} = {value!r}: must be a number") from None
+    return dz.Design(**d)
+
+
+def _evaluate(a) -> int:
+    cfg = Config.load(a.config, a.overrides)
+    base, _ = cfg.params()
+    base = base.replace(gaskets=base.gaskets.replace(count_width=a.count_width))
+    smooth = ob.with_mode(base, "smooth")
+    d = parse_design(a.design, base)
+    try:
+        dz.apply(smooth, d)  # concrete: the one-line range checks of Params
+    except ValueError as e:
+        raise ConfigError(f"--design: {e}") from None
+    obj = ob.baseline(base, a.weight, temperature=a.temperature)
+    t, g = ob.value_and_grad_jit(d, smooth, obj)
+    out = {
+        "objective": float(t.objective), "pitch_term": float(t.pitch_term),
+        "load_term": float(t.load_term), "penalty": float(t.penalty),
+        "gradient": g.as_dict(), "design": d.as_dict(), "weight": a.weight,
+    }  # fmt: skip
+    if a.json:
+        print(json.dumps(out))
+    else:
+        print(f"J = {out['objective']:.6g}  (pitch term {out['pitch_term']:.6g}, "
+              f"load term {out['load_term']:.6g}, penalty {out['penalty']:.3g})")  # fmt: skip
+        units = {"stiffness": "1/(N/m)", "count": "per gasket", "spacing": "1/m"}
+        for k, v in out["gradient"].items():
+            print(f"  dJ/d{k:<9s} = {v: .6g} {units[k]}")
+    return 0
+
+
+def _settings(a, weights, refs, steps) -> dict:
+    return {"weights": [float(w) for w in weights], "pareto": a.pareto is not None,
+            "steps": steps, "lr": a.lr, "count_width": a.count_width,
+            "temperature": a.temperature, "checkpoint_every": a.checkpoint_every,
+            "refs": [float(r) for r in refs], "optimizer": "adam (optax.scale_by_adam), cosine-decayed step size"}  # fmt: skip
+
+
+def _start(a):
+    """(out, settings, setup, state) for a new run or a resumed one."""
+    if a.resume is not None:
+        out = a.resume
+        if not (out / "run.json").is_file() or not (out / "checkpoint.npz").is_file():
+            raise ConfigError(f"--resume {out}: no run.json and checkpoint.npz there")
+        s = store.read_json(out / "run.json")
+        base, _ = Config.load(out / "config.toml").params()
+        setup, _ = loop.prepare(base, s["weights"], count_width=s["count_width"], refs=s["refs"])
+        pw = s["weights"] if s["pareto"] else None
+        state = store.load_checkpoint(out, loop.initial_state(setup), pareto_weights=pw)
+        if a.steps is not None:
+            s["steps_total"] = a.steps
+        return out, s, setup, state
+    cfg = Config.load(a.config, a.overrides)
+    base, _ = cfg.params()
+    out = _out_dir(a.out, a.force)
+    weights = np.linspace(0, 1, a.pareto) if a.pareto is not None else [a.weight]
+    steps = a.steps or 100
+    setup, refs = loop.prepare(base, weights, count_width=a.count_width, temperature=a.temperature)
+    out.mkdir(parents=True, exist_ok=True)
+    s = _settings(a, weights, refs, steps)
+    store.write_toml(out / "config.toml", as_run(base))
+    store.write_json(out / "run.json", s)
+    return out, s, setup, loop.initial_state(setup)
+
+
+def _optimize(a) -> int:
+    out, s, setup, state = _start(a)
+    total = s.get("steps_total", s["steps"])
+    pw = s["weights"] if s["pareto"] else None
+    from tqdm.auto import tqdm
+
+    interrupted = False
+    bar = tqdm(total=total, initial=state.step, unit="step", desc="optimize")
+    try:
+        while state.step < total:
+            state = loop.advance(state, setup, s["lr"], s["steps"])
+            row = state.history[-len(s["weights"])]
+            bar.set_postfix(J=f"{row[2]:.4f}", pitch=f"{row[3]:.4f}", load=f"{row[4]:.4f}")
+            bar.update(1)
+            if state.step % s["checkpoint_every"] == 0:
+                store.save_checkpoint(out, state, pareto_weights=pw)
+    except KeyboardInterrupt:
+        interrupted = True
+        print("\noptimize: interrupted; keeping the best design so far", file=sys.stderr)
+    finally:
+        bar.close()
+    store.save_checkpoint(out, state, pareto_weights=pw)
+    _finish(out, s, setup, state, interrupted, plots=not a.no_plots)
+    return 130 if interrupted else 0
+
+
+def _metrics_row(terms, i, params) -> dict:
+    m = mx.Metrics(*(np.asarray(v)[i] for v in terms.metrics))
+    return mx.summary(m, params)
+
+
+def _finish(out, s, setup, state, interrupted, *, plots=True):
+    designs, winners = loop.round_counts(state, setup)
+    results = []
+    for i, w in enumerate(s["weights"]):
+        k, n, sp = (float(v) for v in designs[i])
+        params = dz.apply(setup.hard, dz.Design(k, n, sp))
+        results.append({
+            "weight": float(w),
+            "objective": float(winners.objective[i]),
+            "pitch_term": float(winners.pitch_term[i]),
+            "load_term": float(winners.load_term[i]),
+            "penalty": float(winners.penalty[i]),
+            "design": {"stiffness": k, "count": int(round(n)), "spacing": sp},
+            "relaxed": {"objective_smooth": float(state.best_objective[i]),
+                        "design": dz.from_unconstrained(state.best_z[i], setup.bounds).as_dict()},
+            "metrics": _metrics_row(winners, i, params),
+            "steps": state.step, "interrupted": interrupted, "contact": "hard",
+        })  # fmt: skip
+    if not s["pareto"]:
+        r = results[0]
+        d = r["design"]
+        params = dz.apply(setup.hard, dz.Design(d["stiffness"], float(d["count"]), d["spacing"]))
+        store.write_toml(out / "best.toml", as_run(params))
+        store.write_json(out / "result.json", r)
+        print(f"best integer design: k_e = {d['stiffness']:.6g} N/m, n = {d['count']}, "
+              f"Δl = {d['spacing']:.6g} m; hard-mode J = {r['objective']:.5g} "
+              f"(the config's own design scores 1)")  # fmt: skip
+    else:
+        _write_pareto(out, results, setup, plots)
+    if plots:
+        from optimize import plots as pl
+
+        pl.history_plots(out, state.history)
+    print(f"wrote {out}/")
+
+
+def _write_pareto(out, results, setup, plots):
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    cols = ["weight", "objective", "pitch_term", "load_term", "stiffness", "count", "spacing",
+            "pitch_sub_deg", "peak_load_N"]  # fmt: skip
+    w.writerow(cols)
+    for r in results:
+        d, m = r["design"], r["metrics"]
+        w.writerow([repr(v) for v in (r["weight"], r["objective"], r["pitch_term"], r["load_term"],
+                    d["stiffness"], d["count"], d["spacing"], m["pitch_sub_deg"], m["peak_load_N"])])  # fmt: skip
+    store.write_text(out / "pareto.csv", buf.getvalue())
+    store.write_json(out / "result.json", {"front": results})
+    if plots:
+        from optimize import plots as pl
+
+        pl.pareto_plot(out, [r["metrics"] | {"weight": r["weight"]} for r in results],
+                       paper_cases(setup))  # fmt: skip
+
+
+def paper_cases(setup) -> list[dict]:
+    """The paper's §4.2 cases (n = 20, evenly spaced) in hard mode."""
+    base = setup.hard
+    n = 20.0
+    sp = (float(base.tube.length) - 2 * float(base.gaskets.first)) / (n - 1)
+    k = np.array([PAPER_STIFFNESS])
+    obj = jax.tree_util.tree_map(lambda a: a[:1], setup.obj_hard)
+    t = loop._hard_terms(k, np.full_like(k, n), np.full_like(k, sp), base, obj)
+    rows = []
+    for j, ke in enumerate(PAPER_STIFFNESS):
+        m = mx.Metrics(*(np.asarray(v)[0, j] for v in t.metrics))
+        rows.append({"label": f"paper n=20, k_e={ke:.3g}", "pitch_sub_deg": float(np.degrees(m.pitch_sub)),
+                     "peak_load_N": float(m.peak_load)})  # fmt: skip
+    return rows
+
+
+def main(argv=None) -> int:
+    a = parser().parse_args(argv)
+    try:
+        _check_args(a)
+        if a.evaluate:
+            if a.weight is None:
+                raise ConfigError("--weight: required with --evaluate (a number in [0, 1])")
+            return _evaluate(a)
+        return _optimize(a)
+    except ConfigError as e:
+        print(f"optimize: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError as e:
+        print(f"optimize: error: {e}", file=sys.stderr)
+        return EXIT_USAGE

@@ -1,0 +1,165 @@
+"""The optimisation loop: optax Adam on the unconstrained design, checkpointed.
+
+One jitted step evaluates J and its forward-mode gradient at the current
+design and applies the Adam update; with a batch of weights (the Pareto
+front) the same step is vmapped, so K optimisations run as one program.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from sepjax import design as dz
+from sepjax import objective as ob
+
+HISTORY_COLUMNS = ("step", "objective", "pitch_term", "load_term", "stiffness", "count", "spacing")
+
+
+class Setup(NamedTuple):
+    """Everything fixed for one optimisation."""
+
+    base: object  # Params: the config's own design, trim solved
+    smooth: object  # smooth contact, relaxed count (gradients)
+    hard: object  # hard contact, integer counts (final designs)
+    bounds: dz.Bounds
+    obj_smooth: ob.Objective  # weight batched as (K,) for a Pareto front
+    obj_hard: ob.Objective
+
+
+def prepare(base, weights, *, count_width=0.25, temperature=ob.DEFAULT_TEMPERATURE, refs=None):
+    """Baselines of both modes for ``base`` (one per call; weights only rescale J).
+
+    ``refs`` = (P₀ smooth, F₀ smooth, P₀ hard, F₀ hard, τ_P, τ_F) skips the
+    baseline rollouts (used on resume so the objective is bit-identical).
+    """
+    base = base.replace(gaskets=base.gaskets.replace(count_width=count_width))
+    if refs is None:
+        s = ob.baseline(base, 0.5, temperature=temperature, contact="smooth")
+        h = ob.baseline(base, 0.5, temperature=temperature, contact="hard")
+        refs = (s.pitch_ref, s.load_ref, h.pitch_ref, h.load_ref, s.tau_pitch, s.tau_load)
+    w = jnp.asarray(weights, jnp.float64)
+    ones = jnp.ones_like(w)
+    ps, fs, ph, fh, tp, tf = (float(r) for r in refs)
+
+    def obj(p, f):
+        return ob.Objective(w, p * ones, f * ones, tp * ones, tf * ones)
+
+    return Setup(base, ob.with_mode(base, "smooth"), ob.with_mode(base, "hard"),
+                 dz.Bounds.for_params(base), obj(ps, fs), obj(ph, fh)), refs  # fmt: skip
+
+
+ADAM = optax.scale_by_adam()
+
+
+def learning_rate(step: int, lr: float, steps: int) -> float:
+    """Cosine decay from ``lr`` to ``lr``/10 over ``steps`` (then held).
+
+    Adam, because the three coordinates have unrelated scales and the
+    objective is rugged (the pitch oscillation moves with the design): its
+    per-coordinate normalisation makes a step mean the same in each, and the
+    decay lets the last steps settle instead of bouncing between ridges. The
+    rate is computed here and passed in, so one compiled step serves any run.
+    """
+    frac = min(step, steps) / max(steps, 1)
+    return float(lr * (0.1 + 0.9 * 0.5 * (1 + np.cos(np.pi * frac))))
+
+
+def _one(z, state, lr, params, obj, bounds):
+    t, g = ob.value_and_grad_z(z, bounds, params, obj)
+    # A non-finite evaluation leaves the design where it is (a status, not a crash).
+    ok = jnp.isfinite(t.objective) & jnp.all(jnp.isfinite(g))
+    g = jnp.where(ok, g, 0.0)
+    upd, new_state = ADAM.update(g, state, z)
+    return z - lr * upd, new_state, t
+
+
+# step(z (K, 3), adam state, lr, params, obj (K,), bounds) → (z', state', Terms at z)
+step = jax.jit(jax.vmap(_one, in_axes=(0, 0, None, None, 0, None)))
+
+
+@dataclasses.dataclass
+class State:
+    """What a checkpoint holds; z is (K, 3) (K = 1 without a Pareto front)."""
+
+    step: int
+    z: np.ndarray
+    opt_state: object
+    best_z: np.ndarray
+    best_objective: np.ndarray  # (K,) smooth J of best_z
+    history: list  # rows: (k, step, objective, pitch_term, load_term, stiffness, count, spacing)
+
+
+def initial_state(setup: Setup) -> State:
+    k = int(np.size(setup.obj_smooth.weight))
+    z0 = np.asarray(dz.to_unconstrained(dz.of_params(setup.base), setup.bounds))
+    z = np.tile(z0, (k, 1))
+    state = jax.vmap(ADAM.init)(jnp.asarray(z))
+    return State(0, z, state, z.copy(), np.full(k, np.inf), [])
+
+
+def advance(state: State, setup: Setup, lr: float, steps: int) -> State:
+    """One optimiser step for every weight; records the evaluated designs."""
+    z = jnp.asarray(state.z)
+    rate = learning_rate(state.step, lr, steps)
+    z_new, opt_state, t = step(z, state.opt_state, rate, setup.smooth, setup.obj_smooth,
+                               setup.bounds)  # fmt: skip
+    d = jax.vmap(dz.from_unconstrained, in_axes=(0, None))(z, setup.bounds)
+    j, p, lo = (np.asarray(a) for a in (t.objective, t.pitch_term, t.load_term))
+    kk, nn, ss = (np.asarray(a) for a in (d.stiffness, d.count, d.spacing))
+    for i in range(len(j)):
+        state.history.append((i, state.step, j[i], p[i], lo[i], kk[i], nn[i], ss[i]))
+    better = np.isfinite(j) & (j < state.best_objective)
+    best_z = np.where(better[:, None], state.z, state.best_z)
+    best_j = np.where(better, j, state.best_objective)
+    return State(state.step + 1, np.asarray(z_new), opt_state, best_z, best_j, state.history)
+
+
+def integer_candidates(setup: Setup, zs):
+    """Integer neighbours ⌊n⌋, ⌈n⌉ of each design in zs (K, M, 3), Δl clipped to fit."""
+    b = setup.bounds
+    d = jax.vmap(jax.vmap(dz.from_unconstrained, in_axes=(0, None)), in_axes=(0, None))(zs, b)
+    k, n, s = (np.asarray(a) for a in (d.stiffness, d.count, d.spacing))
+    lo = np.clip(np.floor(n + 1e-9), b.count_min, b.count_max)
+    hi = np.clip(np.ceil(n - 1e-9), b.count_min, b.count_max)
+    ks = np.concatenate([k, k], axis=1)
+    ns = np.concatenate([lo, hi], axis=1)
+    ss = np.minimum(np.concatenate([s, s], axis=1), b.spacing_max(ns))
+    return ks, ns, ss
+
+
+@jax.jit
+def _hard_terms(k, n, s, params, obj):
+    """Hard-mode Terms of a (K, C) block of designs; obj batched over K."""
+
+    def row(k, n, s, obj):
+        return jax.vmap(lambda a, b, c: ob.terms(dz.Design(a, b, c), params, obj))(k, n, s)
+
+    return jax.vmap(row)(k, n, s, obj)
+
+
+def round_counts(state: State, setup: Setup):
+    """Finish: evaluate integer neighbours of the best and the last design, and the
+    config's own, in hard mode; keep the best for each weight.
+
+    Returns (designs (K, 3) numpy, hard Terms of the winners, index pytree helpers).
+    """
+    zs = np.stack([state.best_z, state.z], axis=1)
+    ks, ns, ss = integer_candidates(setup, zs)
+    g = setup.base.gaskets
+    base = np.array([[float(g.stiffness), float(g.count), float(g.spacing)]] * len(ks))
+    ks = np.concatenate([ks, base[:, :1]], axis=1)
+    ns = np.concatenate([ns, base[:, 1:2]], axis=1)
+    ss = np.concatenate([ss, base[:, 2:]], axis=1)
+    t = _hard_terms(jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.hard, setup.obj_hard)
+    j = np.where(np.isfinite(np.asarray(t.objective)), np.asarray(t.objective), np.inf)
+    pick = np.argmin(j, axis=1)
+    rows = np.arange(len(ks))
+    designs = np.stack([ks[rows, pick], ns[rows, pick], ss[rows, pick]], axis=1)
+    winners = jax.tree_util.tree_map(lambda a: np.asarray(a)[rows, pick], t)
+    return designs, winners

@@ -1,0 +1,88 @@
+"""The run folder: settings, checkpoints, history and results, all written atomically.
+
+run.json        settings and the baselines (what --resume needs)
+config.toml     the configuration the run started from, trim solved
+checkpoint.npz  z, Adam state, best design so far, step
+history.csv     one row per step (and weight, for a Pareto front)
+best.toml       the final integer design as a full config (hard contact)
+result.json     its hard-mode J, design and §9 metrics
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+import tomli_w
+
+from optimize.loop import HISTORY_COLUMNS, State
+from sepjax.io import atomic_write, write_text
+
+
+def write_json(path: Path, obj) -> None:
+    write_text(path, json.dumps(obj, indent=2) + "\n")
+
+
+def read_json(path: Path):
+    return json.loads(Path(path).read_text())
+
+
+def write_toml(path: Path, tree: dict) -> None:
+    write_text(path, tomli_w.dumps(tree))
+
+
+def write_history(path: Path, history, *, pareto_weights=None) -> None:
+    """history.csv: floats in full precision (repr) so they read back exactly."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    cols = HISTORY_COLUMNS if pareto_weights is None else ("weight",) + HISTORY_COLUMNS
+    w.writerow(cols)
+    for k, step, *vals in history:
+        row = [int(step)] + [repr(float(v)) for v in vals]
+        if pareto_weights is not None:
+            row = [repr(float(pareto_weights[k]))] + row
+        w.writerow(row)
+    write_text(path, buf.getvalue())
+
+
+def read_history(path: Path, *, pareto_weights=None) -> list:
+    rows = []
+    with open(path, newline="") as f:
+        r = csv.reader(f)
+        header = next(r)
+        for row in r:
+            if pareto_weights is not None:
+                k = int(np.argmin(np.abs(np.asarray(pareto_weights) - float(row[0]))))
+                row = row[1:]
+            else:
+                k = 0
+            rows.append((k, int(row[0]), *(float(v) for v in row[1:])))
+    assert header[-1] == "spacing", f"{path}: unexpected header {header}"
+    return rows
+
+
+def save_checkpoint(out: Path, state: State, *, pareto_weights=None) -> None:
+    """checkpoint.npz, then history.csv: a resume trusts the checkpoint's step."""
+    leaves = jax.tree_util.tree_leaves(state.opt_state)
+    arrays = {f"opt_{i}": np.asarray(a) for i, a in enumerate(leaves)}
+    arrays.update(step=np.asarray(state.step), z=state.z, best_z=state.best_z,
+                  best_objective=state.best_objective)  # fmt: skip
+    atomic_write(out / "checkpoint.npz", lambda f: np.savez(f, **arrays))
+    write_history(out / "history.csv", state.history, pareto_weights=pareto_weights)
+
+
+def load_checkpoint(out: Path, template: State, *, pareto_weights=None) -> State:
+    """Restore a State; ``template`` gives the Adam state's structure."""
+    with np.load(out / "checkpoint.npz") as f:
+        data = {k: f[k] for k in f.files}
+    treedef = jax.tree_util.tree_structure(template.opt_state)
+    n = treedef.num_leaves
+    opt_state = jax.tree_util.tree_unflatten(treedef, [data[f"opt_{i}"] for i in range(n)])
+    step = int(data["step"])
+    history = [r for r in read_history(out / "history.csv", pareto_weights=pareto_weights)
+               if r[1] < step]  # fmt: skip
+    return State(step, data["z"], opt_state, data["best_z"], data["best_objective"], history)

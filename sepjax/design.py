@@ -1,0 +1,127 @@
+"""Gasket design variables and their bounds (MODEL.md §8).
+
+A design is (k_e [N/m], n, Δl [m]) with x_1 fixed. The optimiser works on an
+unconstrained vector z ∈ R³ mapped smoothly into the bounds:
+
+    k_e = exp(log k_min + (log k_max − log k_min) σ(z₀))   (log scale)
+    n   = n_min + (n_max − n_min) σ(z₁)
+    Δl  = Δl_min + (Δl_max(n) − Δl_min) σ(z₂),   Δl_max(n) = (L_la − x_1)/(n − 1)
+
+so every design the optimiser visits satisfies the bounds, and the n-th
+gasket never passes the tube exit. σ(z₂) is "Δl as a fraction of its range"
+for the given n, which is also how the reference grids are laid out.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sepjax._pytree import pytree_dataclass
+from sepjax.params import check
+
+NAMES = ("stiffness", "count", "spacing")
+
+
+@pytree_dataclass
+class Design:
+    """One gasket scheme: stiffness k_e [N/m], count n (may be relaxed), spacing Δl [m]."""
+
+    stiffness: float
+    count: float
+    spacing: float
+
+    def as_dict(self) -> dict:
+        return {k: float(np.asarray(getattr(self, k))) for k in NAMES}
+
+
+@pytree_dataclass
+class Bounds:
+    """Box of the design search; ``spacing_max`` depends on the count."""
+
+    stiffness_min: float = 5e4
+    stiffness_max: float = 5e6
+    count_min: float = 2.0
+    count_max: float = 40.0
+    spacing_min: float = 0.05
+    first: float = 0.1  # x_1 [m]
+    tube_length: float = 3.4866  # L_la [m]
+
+    def __post_init__(self):
+        if isinstance(self.stiffness_min, jax.core.Tracer):
+            return
+        check("stiffness bounds", (self.stiffness_min, self.stiffness_max),
+              0 < self.stiffness_min < self.stiffness_max, "0 < min < max [N/m]")  # fmt: skip
+        check("count bounds", (self.count_min, self.count_max),
+              2 <= self.count_min < self.count_max, "2 <= min < max")  # fmt: skip
+        check("spacing_min", self.spacing_min,
+              0 < self.spacing_min <= self.spacing_max(self.count_max),
+              f"in (0, {self.spacing_max(self.count_max):.4g}] m, the spacing that puts "
+              f"gasket {self.count_max:g} at the tube exit")  # fmt: skip
+
+    @classmethod
+    def for_params(cls, params, **kw) -> Bounds:
+        """Default bounds of the issue for this tube: n ≤ N_max and Δl_min = 0.05 m."""
+        g, length = params.gaskets, float(params.tube.length)
+        spacing_min = kw.pop("spacing_min", 0.05)
+        # The largest count whose minimum spacing still fits in the tube.
+        fit = 1 + np.floor((length - float(g.first)) / spacing_min + 1e-9)
+        count_max = kw.pop("count_max", float(min(g.max_count, fit)))
+        return cls(first=float(g.first), tube_length=length, count_max=count_max,
+                   spacing_min=spacing_min, **kw)  # fmt: skip
+
+    def spacing_max(self, count):
+        """Δl that puts the n-th gasket at the tube exit [m]."""
+        return (self.tube_length - self.first) / (count - 1)
+
+
+def _logit(p):
+    p = jnp.clip(p, 1e-9, 1 - 1e-9)
+    return jnp.log(p) - jnp.log1p(-p)
+
+
+def from_unconstrained(z, b: Bounds) -> Design:
+    """z, shape (3,) → Design inside the bounds."""
+    s = jax.nn.sigmoid(z)
+    lo, hi = jnp.log(b.stiffness_min), jnp.log(b.stiffness_max)
+    k = jnp.exp(lo + (hi - lo) * s[0])
+    n = b.count_min + (b.count_max - b.count_min) * s[1]
+    dl = b.spacing_min + (b.spacing_max(n) - b.spacing_min) * s[2]
+    return Design(k, n, dl)
+
+
+def to_unconstrained(d: Design, b: Bounds):
+    """Inverse of ``from_unconstrained``; designs on or past a bound map just inside it."""
+    lo, hi = jnp.log(b.stiffness_min), jnp.log(b.stiffness_max)
+    s0 = (jnp.log(d.stiffness) - lo) / (hi - lo)
+    s1 = (d.count - b.count_min) / (b.count_max - b.count_min)
+    s2 = (d.spacing - b.spacing_min) / (b.spacing_max(d.count) - b.spacing_min)
+    return _logit(jnp.stack([s0, s1, s2]))
+
+
+def spacing_fraction(d: Design, b: Bounds):
+    """Where Δl sits in [Δl_min, Δl_max(n)], as a fraction."""
+    return (d.spacing - b.spacing_min) / (b.spacing_max(d.count) - b.spacing_min)
+
+
+def of_params(params) -> Design:
+    g = params.gaskets
+    return Design(g.stiffness, g.count, g.spacing)
+
+
+def apply(params, d: Design):
+    """``params`` with the gasket design replaced (traceable: no validation on tracers)."""
+    g = params.gaskets.replace(stiffness=d.stiffness, count=d.count, spacing=d.spacing)
+    return params.replace(gaskets=g)
+
+
+def check_inside(d: Design, b: Bounds) -> None:
+    """One-line ValueError when a concrete design leaves the bounds."""
+    k, n, dl = (float(np.asarray(v)) for v in (d.stiffness, d.count, d.spacing))
+    check("stiffness", k, b.stiffness_min <= k <= b.stiffness_max,
+          f"in [{b.stiffness_min:g}, {b.stiffness_max:g}] N/m")  # fmt: skip
+    check("count", n, b.count_min <= n <= b.count_max, f"in [{b.count_min:g}, {b.count_max:g}]")
+    top = b.spacing_max(n)
+    check("spacing", dl, b.spacing_min <= dl <= top + 1e-12,
+          f"in [{b.spacing_min:g}, {top:.6g}] m for count {n:g} (the n-th gasket at the tube exit)")  # fmt: skip

@@ -1,0 +1,140 @@
+"""The design objective J of MODEL.md §9 and its gradient.
+
+    J = w · P/P₀ + (1 − w) · F/F₀ + penalties
+
+P and F are the smooth maxima over stage 2 of |η2| and of max(F_L, F_R)
+(``metrics.finish``); P₀ and F₀ are the same quantities for the baseline
+design in the same contact mode, so the baseline scores J = 1 (without
+penalties). The temperatures are fixed once, from the baseline in smooth mode:
+τ_P = r · max|η2|, τ_F = r · max load, r = ``temperature`` (default 1 %).
+
+Gradients are taken in forward mode (``jax.jacfwd``): a design has three
+variables, so three tangents carried along one rollout cost less than a
+reverse pass and need no stored trajectory at all (memory independent of the
+run length). ``jax.grad`` works too (the rollout is checkpointed).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sepjax import design as dz
+from sepjax._pytree import pytree_dataclass
+from sepjax.integrate import rollout
+from sepjax.metrics import Metrics
+from sepjax.params import check
+
+DEFAULT_TEMPERATURE = 0.01
+PENALTY = 1e3  # weight of the squared, normalised constraint violations
+
+
+@pytree_dataclass
+class Objective:
+    """Weight w ∈ [0, 1] (1: pitch only), baseline P₀ [rad], F₀ [N], temperatures."""
+
+    weight: float
+    pitch_ref: float
+    load_ref: float
+    tau_pitch: float
+    tau_load: float
+
+    def __post_init__(self):
+        if isinstance(self.weight, jax.core.Tracer):
+            return
+        w = np.asarray(self.weight)
+        check("weight", self.weight, bool(np.all((w >= 0) & (w <= 1))), "in [0, 1]")
+
+    @property
+    def temperature(self):
+        return (self.tau_pitch, self.tau_load)
+
+
+class Terms(NamedTuple):
+    objective: jnp.ndarray  # J
+    pitch_term: jnp.ndarray  # P/P₀ (unweighted)
+    load_term: jnp.ndarray  # F/F₀ (unweighted)
+    penalty: jnp.ndarray
+    metrics: Metrics
+
+
+def with_mode(params, contact: str):
+    """Smooth contact with the relaxed count (gradients) or hard with exact 0/1 slots."""
+    smooth = contact == "smooth"
+    g = params.gaskets.replace(relaxed=smooth)
+    return params.replace(gaskets=g, sim=params.sim.replace(contact=contact))
+
+
+def penalty(m: Metrics, d: dz.Design, params):
+    """Grows with negative wall/lip clearance and with the n-th gasket past the exit."""
+    l_e = params.natural_length
+    short = jax.nn.relu(-m.min_clearance) / l_e
+    over = jax.nn.relu(params.gaskets.first + (d.count - 1) * d.spacing - params.tube.length)
+    return PENALTY * (short**2 + (over / params.tube.length) ** 2)
+
+
+def terms(d: dz.Design, params, obj: Objective) -> Terms:
+    """J and its parts for design ``d`` on ``params`` (pure; jit/vmap/jacfwd it)."""
+    p = dz.apply(params, d)
+    m = rollout(p, temperature=obj.temperature).metrics
+    pitch, load = m.soft_pitch / obj.pitch_ref, m.soft_load / obj.load_ref
+    pen = penalty(m, d, p)
+    j = obj.weight * pitch + (1 - obj.weight) * load + pen
+    return Terms(j, pitch, load, pen, m)
+
+
+def value_and_grad(d: dz.Design, params, obj: Objective):
+    """(Terms, ∂J/∂design as a Design in physical units), forward mode."""
+
+    def f(x):
+        t = terms(dz.Design(*x), params, obj)
+        return t.objective, t
+
+    x = jnp.stack([d.stiffness, d.count, d.spacing])
+    g, t = jax.jacfwd(f, has_aux=True)(x)
+    return t, dz.Design(g[0], g[1], g[2])
+
+
+def value_and_grad_z(z, bounds: dz.Bounds, params, obj: Objective):
+    """(Terms, ∂J/∂z) in the optimiser's unconstrained coordinates."""
+
+    def f(z):
+        t = terms(dz.from_unconstrained(z, bounds), params, obj)
+        return t.objective, t
+
+    g, t = jax.jacfwd(f, has_aux=True)(z)
+    return t, g
+
+
+_terms_jit = jax.jit(terms)
+value_and_grad_jit = jax.jit(value_and_grad)
+
+
+def baseline(params, weight, *, temperature: float = DEFAULT_TEMPERATURE, contact="smooth"):
+    """The Objective normalised by ``params``' own design, in ``contact`` mode.
+
+    Temperatures come from the smooth-mode baseline, so smooth and hard J share
+    them. Raises ValueError when the baseline has no stage 2 or goes non-finite.
+    """
+    check("temperature", temperature, 0 < temperature <= 1, "in (0, 1]")
+    d0 = dz.of_params(params)
+    smooth = with_mode(params, "smooth")
+    probe = Objective(weight, 1.0, 1.0, 1.0, 1.0)
+    m = _terms_jit(d0, smooth, probe).metrics
+    if not (np.isfinite(m.nonfinite_time) is np.False_ or np.isnan(m.nonfinite_time)):
+        raise ValueError("baseline design: the rollout went non-finite; check sim.dt")
+    if not float(m.stage2_duration) > 0:
+        raise ValueError("baseline design: no stage 2 within sim.duration (launch.time too late)")
+    tau_p = temperature * max(float(m.pitch_sub), 1e-9)
+    tau_f = temperature * max(float(m.peak_load), 1e-9)
+    probe = Objective(weight, 1.0, 1.0, tau_p, tau_f)
+    m = _terms_jit(d0, with_mode(params, contact), probe).metrics
+    return Objective(weight, float(m.soft_pitch), float(m.soft_load), tau_p, tau_f)
+
+
+def evaluate(d: dz.Design, params, obj: Objective) -> Terms:
+    """J of one design, jitted (params decides the mode)."""
+    return _terms_jit(d, params, obj)

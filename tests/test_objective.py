@@ -1,0 +1,96 @@
+"""The objective J (MODEL.md §9): smooth maxima, baseline, gradients."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sepjax import design as dz
+from sepjax import integrate
+from sepjax import objective as ob
+
+
+@pytest.fixture(scope="module")
+def setup(short_params):
+    return ob.with_mode(short_params, "smooth"), ob.baseline(short_params, 0.5)
+
+
+def test_smooth_maxima_tend_to_the_hard_maxima_as_the_temperature_falls(short_params):
+    m_hard = integrate.simulate(short_params).metrics
+    gaps_p, gaps_f = [], []
+    for r in (0.1, 0.01, 0.001, 0.0001):
+        tau = (r * float(m_hard.pitch_sub), r * float(m_hard.peak_load))
+        m = integrate.simulate(short_params, temperature=tau).metrics
+        gaps_p.append(float(m.pitch_sub - m.soft_pitch) / float(m.pitch_sub))
+        gaps_f.append(float(m.peak_load - m.soft_load) / float(m.peak_load))
+    # a time-weighted log-mean-exp lies below the maximum and closes on it
+    assert all(g >= -1e-12 for g in gaps_p + gaps_f)
+    assert all(a > b for a, b in zip(gaps_p, gaps_p[1:]))
+    assert all(a > b for a, b in zip(gaps_f, gaps_f[1:]))
+    assert gaps_p[-1] < 2e-3 and gaps_f[-1] < 2e-3
+
+
+def test_baseline_scores_one_in_both_modes(short_params):
+    d0 = dz.of_params(short_params)
+    for contact in ("smooth", "hard"):
+        obj = ob.baseline(short_params, 0.3, contact=contact)
+        t = ob.evaluate(d0, ob.with_mode(short_params, contact), obj)
+        assert float(t.objective) == pytest.approx(1.0, abs=1e-12)
+        assert float(t.penalty) == 0.0
+
+
+DESIGNS = [(5e5, 20.0, 0.17297894736842112), (1.2e6, 12.4, 0.25), (2e5, 31.7, 0.09)]
+
+
+@pytest.mark.parametrize("design", DESIGNS)
+def test_gradient_matches_central_finite_differences(setup, design):
+    params, obj = setup
+    j = jax.jit(lambda x: ob.terms(dz.Design(*x), params, obj).objective)
+    t, g = ob.value_and_grad_jit(dz.Design(*map(jnp.asarray, design)), params, obj)
+    x = np.array(design)
+    for i, name in enumerate(dz.NAMES):
+        e = np.zeros(3)
+        e[i] = 1e-6 * x[i]
+        fd = (float(j(x + e)) - float(j(x - e))) / (2 * e[i])
+        assert float(getattr(g, name)) == pytest.approx(fd, rel=1e-4), name
+    # Gaskets enter and leave contact within this run: some slot is loaded in
+    # stage 2 and later unloaded while the sub-vehicle is still in the tube.
+    tr = integrate.simulate(dz.apply(params, dz.Design(*map(jnp.asarray, design)))).trajectory
+    in_tube = np.asarray(tr.stage) == 2
+    comp = np.asarray(tr.compression_right)[in_tube]
+    loaded = comp.max(axis=0) > 1e-4
+    released = comp[-1] < 1e-6
+    assert np.any(loaded & released)
+
+
+def test_reverse_mode_through_the_checkpointed_scan_equals_forward_mode(setup):
+    params, obj = setup
+    d = dz.Design(jnp.array(7e5), jnp.array(18.6), jnp.array(0.15))
+    _, g_fwd = ob.value_and_grad_jit(d, params, obj)
+    g_rev = jax.jit(jax.grad(lambda d: ob.terms(d, params, obj).objective))(d)
+    for name in dz.NAMES:
+        np.testing.assert_allclose(getattr(g_rev, name), getattr(g_fwd, name), rtol=1e-9)
+
+
+def test_penalties_grow_with_negative_clearance_and_a_gasket_past_the_exit(short_params):
+    p = ob.with_mode(short_params, "hard")
+    obj = ob.baseline(short_params, 0.5, contact="hard")
+    soft = ob.evaluate(
+        dz.Design(5e4, 2.0, 0.05), p, obj
+    )  # two soft gaskets: the body hits the wall
+    assert float(soft.metrics.min_clearance) < 0 and float(soft.penalty) > 1
+    m = soft.metrics
+    assert np.isfinite(m.wall_time)
+    out = ob.penalty(m._replace(min_clearance=jnp.array(1.0)), dz.Design(5e5, 20.0, 0.2), p)
+    assert float(out) > 0  # 0.1 + 19 × 0.2 m is past the 3.4866 m tube
+
+
+def test_objective_weight_is_validated():
+    with pytest.raises(ValueError, match=r"weight = 1\.5: must be in \[0, 1\]"):
+        ob.Objective(1.5, 1.0, 1.0, 1.0, 1.0)
+
+
+def test_default_temperature_is_used_by_plain_simulate(short_params):
+    m = integrate.simulate(short_params).metrics
+    assert np.isfinite(float(m.soft_pitch)) and float(m.stage2_duration) > 0
+    assert float(m.soft_pitch) <= float(m.pitch_sub)

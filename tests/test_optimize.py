@@ -1,0 +1,184 @@
+"""The optimiser (``optimize/``): loop, rounding, outputs, interruptions, Pareto."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import SHORT
+
+from optimize import cli, loop
+from sepjax import cli as sepjax_cli
+from sepjax import design as dz
+from sepjax import objective as ob
+from sepjax.config import Config
+
+SETS = [a for s in SHORT for a in ("--set", s)]
+
+
+def run(*argv):
+    return cli.main([*argv, *SETS])
+
+
+@pytest.fixture(scope="module")
+def w05(tmp_path_factory):
+    out = tmp_path_factory.mktemp("w05")
+    assert run("--weight", "0.5", "--steps", "30", "--out", str(out), "--force") == 0
+    return out
+
+
+def test_final_integer_design_is_within_one_percent_of_the_best_grid_point(w05, short_params):
+    result = json.loads((w05 / "result.json").read_text())
+    setup, _ = loop.prepare(short_params, [0.5])
+    b = setup.bounds
+    k = np.geomspace(b.stiffness_min, b.stiffness_max, 5)
+    n = np.round(np.linspace(b.count_min, b.count_max, 5))
+    f = np.linspace(0, 1, 5)
+    kk, nn, ff = (a.ravel() for a in np.meshgrid(k, n, f, indexing="ij"))
+    ss = b.spacing_min + ff * (b.spacing_max(nn) - b.spacing_min)
+    grid = jax.jit(jax.vmap(lambda a, c, s: ob.terms(dz.Design(a, c, s), setup.hard,
+                                                     jax.tree_util.tree_map(lambda x: x[0], setup.obj_hard)).objective))  # fmt: skip
+    j = np.asarray(grid(jnp.asarray(kk), jnp.asarray(nn), jnp.asarray(ss)))
+    assert result["objective"] <= 1.01 * np.nanmin(j)
+    assert isinstance(result["design"]["count"], int)
+    assert result["contact"] == "hard" and result["objective"] < 1.0  # better than the config's own
+
+
+def test_outputs_are_complete_and_best_toml_reproduces_the_result(w05, tmp_path):
+    rows = list(csv.DictReader(open(w05 / "history.csv")))
+    assert list(rows[0]) == list(loop.HISTORY_COLUMNS)
+    assert [int(r["step"]) for r in rows] == list(range(30))
+    assert float(rows[0]["objective"]) == pytest.approx(1.0, abs=1e-12)  # baseline start
+    for name in ("objective.png", "design.png", "best.toml", "result.json"):
+        assert (w05 / name).stat().st_size > 0
+    result = json.loads((w05 / "result.json").read_text())
+    assert set(result["design"]) == {"stiffness", "count", "spacing"}
+    best = tomllib.loads((w05 / "best.toml").read_text())
+    assert best["gaskets"]["count"] == result["design"]["count"]
+    assert best["sim"]["contact"] == "hard"
+    out = tmp_path / "rerun"
+    assert (
+        sepjax_cli.main(["simulate", str(w05 / "best.toml"), "--out", str(out), "--no-plots"]) == 0
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("pitch_sub_deg", "peak_load_N", "load_fluctuation_N", "exit_time_s"):
+        assert summary[key] == pytest.approx(result["metrics"][key], rel=1e-9), key
+
+
+def test_a_second_step_does_not_recompile(short_params):
+    setup, _ = loop.prepare(short_params, [0.5])
+    state = loop.initial_state(setup)
+    state = loop.advance(state, setup, 0.1, 10)
+    size = loop.step._cache_size()
+    state = loop.advance(state, setup, 0.1, 10)
+    assert loop.step._cache_size() == size
+    assert state.step == 2 and len(state.history) == 2
+
+
+def test_evaluate_prints_j_and_the_physical_gradient(capsys, short_params):
+    assert run("--weight", "0.5", "--evaluate", "--json") == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["objective"] == pytest.approx(1.0, abs=1e-12)
+    assert set(out["gradient"]) == {"stiffness", "count", "spacing"}
+    assert (
+        run("--weight", "0.5", "--evaluate", "--json", "--design", "stiffness=8e5,count=16.5") == 0
+    )
+    other = json.loads(capsys.readouterr().out)
+    assert other["design"]["count"] == 16.5 and other["objective"] != out["objective"]
+    # the gradient is the one the optimiser follows: smooth, relaxed count
+    p = ob.with_mode(short_params, "smooth")
+    obj = ob.baseline(short_params, 0.5)
+    _, g = ob.value_and_grad_jit(
+        dz.Design(jnp.array(8e5), jnp.array(16.5), p.gaskets.spacing), p, obj
+    )
+    assert other["gradient"]["stiffness"] == pytest.approx(float(g.stiffness), rel=1e-10)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--weight", "1.5", "--out", "x"], "--weight = 1.5: must be in [0, 1]"),
+        (["--weight", "0.5", "--steps", "0"], "--steps = 0: must be an integer >= 1"),
+        (["--out", "x"], "--weight: required"),
+        (["--weight", "0.5", "--evaluate", "--design", "count=50"], "gaskets.count = 50.0"),
+        (["--weight", "0.5", "--evaluate", "--design", "colour=1"], "unknown"),
+        (["--resume", "/nonexistent"], "--resume /nonexistent: no run.json"),
+    ],
+)
+def test_bad_arguments_get_one_line_and_exit_2(capsys, argv, message):
+    assert run(*argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+
+
+def test_ctrl_c_keeps_the_best_design_and_resume_continues(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    real = loop.advance
+
+    def interrupt_at_4(state, *a):
+        if state.step == 4:
+            raise KeyboardInterrupt
+        return real(state, *a)
+
+    monkeypatch.setattr(loop, "advance", interrupt_at_4)
+    assert run("--weight", "0.5", "--steps", "8", "--out", str(out), "--no-plots") == 130
+    result = json.loads((out / "result.json").read_text())
+    assert result["interrupted"] and result["steps"] == 4
+    assert (out / "best.toml").is_file()
+    monkeypatch.setattr(loop, "advance", real)
+    assert cli.main(["--resume", str(out), "--no-plots"]) == 0
+    rows = list(csv.DictReader(open(out / "history.csv")))
+    assert [int(r["step"]) for r in rows] == list(range(8))
+    assert json.loads((out / "result.json").read_text())["steps"] == 8
+
+
+def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "optimize", "--weight", "0.5", "--steps", "400",
+           "--checkpoint-every", "2", "--out", str(out), "--no-plots", *SETS]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    try:
+        while time.time() < deadline:
+            if (out / "checkpoint.npz").exists():
+                with np.load(out / "checkpoint.npz") as f:
+                    if int(f["step"]) >= 4:
+                        break
+            time.sleep(0.2)
+        else:
+            pytest.fail("no checkpoint within 240 s")
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+    with np.load(out / "checkpoint.npz") as f:
+        saved = int(f["step"])
+    assert saved >= 4 and saved % 2 == 0
+    rows = list(csv.DictReader(open(out / "history.csv")))
+    assert [int(r["step"]) for r in rows] == list(range(saved))
+    assert cli.main(["--resume", str(out), "--steps", str(saved + 2), "--no-plots"]) == 0
+    rows = list(csv.DictReader(open(out / "history.csv")))
+    assert [int(r["step"]) for r in rows] == list(range(saved + 2))
+
+
+def test_pareto_front_stiffness_rises_from_the_load_end_to_the_pitch_end(tmp_path):
+    out = tmp_path / "pareto"
+    assert run("--pareto", "2", "--steps", "30", "--out", str(out)) == 0
+    rows = list(csv.DictReader(open(out / "pareto.csv")))
+    assert [float(r["weight"]) for r in rows] == [0.0, 1.0]
+    k_load, k_pitch = (float(r["stiffness"]) for r in rows)
+    assert k_load < k_pitch
+    assert (out / "pareto.png").stat().st_size > 0
+
+
+def test_resumed_config_matches_the_original(w05, short_params):
+    base, _ = Config.load(w05 / "config.toml").params()
+    assert float(base.uuv.thrust) == float(short_params.uuv.thrust)
+    assert base.sim.n_steps == short_params.sim.n_steps
