@@ -1,4 +1,4 @@
-"""The ``sepjax`` command: ``simulate`` and ``trim``."""
+"""The ``sepjax`` command: ``simulate``, ``trim``, ``sweep`` and ``reproduce``."""
 
 from __future__ import annotations
 
@@ -33,6 +33,24 @@ def parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("trim", help="solve the constant-speed trim (MODEL.md §6)")
     _common(tr)
     tr.add_argument("--json", action="store_true", help="print JSON")
+    sw = sub.add_parser("sweep", help="evaluate a grid or a Monte Carlo batch of configs")
+    _common(sw)
+    sw.add_argument("--grid", action="append", default=[], metavar="SECTION.KEY=V1,V2,...",
+                    help="a grid axis (repeatable; the full product is run)")  # fmt: skip
+    sw.add_argument("--samples", type=int, help="Monte Carlo: number of draws")
+    sw.add_argument("--vary", action="append", default=[],
+                    metavar="SECTION.KEY=uniform:A:B|normal:M:S", help="a random key (repeatable)")  # fmt: skip
+    sw.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
+    sw.add_argument("--chunk", type=int, default=64, help="samples per compiled call (default 64)")
+    sw.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
+    sw.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    sw.add_argument("--resume", type=Path, metavar="DIR", help="continue the sweep in DIR")
+    sw.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    rp = sub.add_parser("reproduce", help="the paper's case studies (§4.2, §4.3), hard mode")
+    _common(rp)
+    rp.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
+    rp.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    rp.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     return ap
 
 
@@ -111,11 +129,69 @@ def _report(s: dict, out: Path):
     print(f"  min clearance           {fmt(s['min_clearance_mm'], 'mm')}")
 
 
+def _sweep_cmd(args) -> int:
+    from sepjax import sweep
+
+    if args.resume is not None:
+        if not (args.resume / "sweep.json").is_file():
+            raise ConfigError(f"--resume {args.resume}: no sweep.json there")
+        cfg = Config.load(args.resume / "base.toml")
+        table = sweep.run(cfg, [], args.resume, chunk=args.chunk, resume=True,
+                          plots=not args.no_plots)  # fmt: skip
+        print(f"wrote {args.resume}/sweep.csv ({len(table)} rows)")
+        return 0
+    if args.chunk < 1:
+        raise ConfigError(f"--chunk = {args.chunk}: must be an integer >= 1")
+    if bool(args.grid) == (args.samples is not None):
+        raise ConfigError("sweep: give --grid (a product grid) or --samples with --vary, not both")
+    if args.samples is not None:
+        if args.samples < 1:
+            raise ConfigError(f"--samples = {args.samples}: must be an integer >= 1")
+        if not args.vary:
+            raise ConfigError("--samples: needs at least one --vary section.key=uniform:a:b")
+        points = sweep.sample_points([sweep.parse_vary(v) for v in args.vary], args.samples,
+                                     args.seed)  # fmt: skip
+    else:
+        points = sweep.grid_points([sweep.parse_grid(g) for g in args.grid])
+    cfg = Config.load(args.config, args.overrides)
+    sweep.build(cfg, points[:1])  # a bad key or value fails here, before any output
+    out = _out_dir(args.out, args.force)
+    out.mkdir(parents=True, exist_ok=True)
+    import tomli_w
+
+    from sepjax.io import write_text
+
+    write_text(out / "base.toml", tomli_w.dumps(cfg.values))
+    table = sweep.run(cfg, points, out, chunk=args.chunk, plots=not args.no_plots)
+    bad = sum(r["status"] != "ok" for r in table)
+    if bad:
+        print(f"sepjax: warning: {bad} of {len(table)} runs went non-finite (status column)",
+              file=sys.stderr)  # fmt: skip
+    print(f"wrote {out}/sweep.csv ({len(table)} rows)")
+    return 0
+
+
+def _reproduce_cmd(args) -> int:
+    from sepjax import reproduce
+
+    cfg = Config.load(args.config, args.overrides)
+    out = _out_dir(args.out, args.force)
+    r = reproduce.run(cfg, out, plots=not args.no_plots)
+    for f in r["findings"]:
+        print(f"  {f['verdict']:>13s}: {f['claim']}")
+    print(f"wrote {out}/ (summary.csv, table3.csv, report.md, figures)")
+    return 0
+
+
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     try:
         if args.command == "trim":
             return _trim_cmd(args)
+        if args.command == "sweep":
+            return _sweep_cmd(args)
+        if args.command == "reproduce":
+            return _reproduce_cmd(args)
         return _simulate_cmd(args)
     except ConfigError as e:
         print(f"sepjax: error: {e}", file=sys.stderr)

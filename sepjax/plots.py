@@ -80,3 +80,26 @@ def write_all(out: Path, arrays, params):
     motion(arrays, params, out / "motion.png")
     compression(arrays, params, out / "compression.png")
     forces(arrays, params, out / "forces.png")
+
+
+def sweep_plots(out: Path, keys, table, metric_keys):
+    """One figure per swept key: every scalar metric against that key."""
+
+    def num(v):
+        try:
+            return float(v)
+        except (TypeError, ValueError):
+            return np.nan
+
+    for key in keys:
+        x = np.array([num(r[key]) for r in table])
+        fig, axs = plt.subplots(2, 4, figsize=(14, 6), sharex=True)
+        for ax, m in zip(axs.flat, metric_keys):
+            y = np.array([num(r[m]) for r in table])
+            ax.plot(x, y, ".", alpha=0.7)
+            ax.set_ylabel(m)
+            ax.grid(alpha=0.3)
+        for ax in axs[-1]:
+            ax.set_xlabel(key)
+        fig.tight_layout()
+        _save(fig, out / f"sweep_{key.replace('.', '_')}.png")

@@ -1,0 +1,165 @@
+"""Batches of separations: vmap over any numeric leaf, chunked, sharded over devices.
+
+``stack`` turns a list of ``Params`` with the same static fields into one
+batched ``Params`` (every leaf gets a leading axis B). ``evaluate`` runs the
+rollout over it in chunks of ``chunk`` samples: each chunk is one vmapped,
+jit-compiled call whose batch axis is sharded over every JAX device
+(``jax.sharding``; one compiled program serves every chunk, the last one
+padded). It returns the §9 metrics as arrays with a leading axis B and a
+per-sample status: a sample that goes NaN is flagged and leaves the others
+untouched (vmap keeps the samples independent).
+
+Across hosts the same code runs under ``jax.distributed.initialize()``:
+``jax.devices()`` then lists every host's devices and the mesh spans them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from sepjax import metrics as mx
+from sepjax.integrate import Trajectory, rollout
+
+OK, NONFINITE = 0, 1
+STATUS = {OK: "ok", NONFINITE: "nonfinite"}
+
+
+class BatchResult(NamedTuple):
+    metrics: mx.Metrics  # every field with a leading axis B (numpy)
+    status: np.ndarray  # (B,) OK or NONFINITE
+    trajectory: Trajectory | None  # (B, S, …) when asked for
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.status == OK
+
+    def sample(self, i: int) -> mx.Metrics:
+        return mx.Metrics(*(np.asarray(v)[i] for v in self.metrics))
+
+
+def _statics(p):
+    return jax.tree_util.tree_structure(p)
+
+
+def stack(params_list: Sequence) -> object:
+    """One Params with a leading batch axis on every leaf.
+
+    Raises ValueError when the samples differ in a static field (a mode or an
+    array size), which would need a separate compiled program.
+    """
+    if not params_list:
+        raise ValueError("batch: no samples")
+    first = _statics(params_list[0])
+    for i, p in enumerate(params_list):
+        if _statics(p) != first:
+            raise ValueError(
+                f"batch: sample {i} differs from sample 0 in a static setting (sim.contact, "
+                "sim.dt/duration step count, sim.save_every, gaskets.max_count, …); run such "
+                "groups as separate batches"
+            )
+    leaves = [jax.tree_util.tree_leaves(p) for p in params_list]
+    stacked = [np.stack([np.asarray(leaf[j], np.float64) for leaf in leaves])
+               for j in range(len(leaves[0]))]  # fmt: skip
+    return jax.tree_util.tree_unflatten(first, stacked)
+
+
+def size(batched) -> int:
+    return int(np.shape(jax.tree_util.tree_leaves(batched)[0])[0])
+
+
+def _run(params, temperature, keep_trajectory: bool):
+    r = rollout(params, temperature=temperature)
+    return r.metrics, (r.trajectory if keep_trajectory else None)
+
+
+_vmapped = {}
+
+
+def _program(keep_trajectory: bool):
+    if keep_trajectory not in _vmapped:
+        fn = jax.vmap(lambda p, t: _run(p, t, keep_trajectory), in_axes=(0, None))
+        _vmapped[keep_trajectory] = jax.jit(fn)
+    return _vmapped[keep_trajectory]
+
+
+def mesh(devices=None) -> Mesh:
+    """A one-axis ('batch') mesh over ``devices`` (default: every JAX device)."""
+    devices = jax.devices() if devices is None else devices
+    return Mesh(np.asarray(devices), ("batch",))
+
+
+def evaluate(
+    batched,
+    *,
+    chunk: int = 64,
+    temperature=None,
+    keep_trajectory: bool = False,
+    devices=None,
+    progress: bool = False,
+    on_chunk: Callable[[int, int, BatchResult], None] | None = None,
+    start: int = 0,
+) -> BatchResult:
+    """Run every sample of ``batched`` (from ``stack``) from index ``start`` on.
+
+    ``chunk`` samples per call (rounded up to a multiple of the device count);
+    memory is bounded by one chunk. ``on_chunk(lo, hi, result)`` is called as
+    each chunk completes (for incremental writing). Returns numpy arrays for
+    samples ``start:``.
+    """
+    b = size(batched)
+    if not 1 <= chunk:
+        raise ValueError(f"chunk = {chunk}: must be >= 1")
+    m = mesh(devices)
+    n_dev = m.devices.size
+    chunk = -(-min(chunk, max(b - start, 1)) // n_dev) * n_dev
+    sharding = NamedSharding(m, PartitionSpec("batch"))
+    tau = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
+    tau = tuple(jnp.asarray(v, jnp.float64) for v in tau)
+    fn = _program(keep_trajectory)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=b, initial=start, unit="run", desc="batch")
+    parts = []
+    try:
+        for lo in range(start, b, chunk):
+            hi = min(lo + chunk, b)
+            idx = np.minimum(np.arange(lo, lo + chunk), b - 1)  # pad with the last sample
+            part = jax.tree_util.tree_map(lambda a, idx=idx: a[idx], batched)
+            part = jax.device_put(part, sharding)
+            metrics, traj = fn(part, tau)
+            metrics = jax.tree_util.tree_map(lambda a, n=hi - lo: np.asarray(a)[:n], metrics)
+            if traj is not None:
+                traj = jax.tree_util.tree_map(lambda a, n=hi - lo: np.asarray(a)[:n], traj)
+            status = np.where(np.isnan(metrics.nonfinite_time), OK, NONFINITE)
+            res = BatchResult(metrics, status, traj)
+            parts.append(res)
+            if on_chunk is not None:
+                on_chunk(lo, hi, res)
+            if bar is not None:
+                bar.update(hi - lo)
+    finally:
+        if bar is not None:
+            bar.close()
+    return concatenate(parts)
+
+
+def concatenate(parts: Sequence[BatchResult]) -> BatchResult:
+    if not parts:
+        raise ValueError("batch: nothing evaluated")
+
+    def cat(*xs):
+        return np.concatenate(xs)
+
+    metrics = jax.tree_util.tree_map(cat, *[p.metrics for p in parts])
+    traj = None
+    if parts[0].trajectory is not None:
+        traj = jax.tree_util.tree_map(cat, *[p.trajectory for p in parts])
+    return BatchResult(metrics, np.concatenate([p.status for p in parts]), traj)

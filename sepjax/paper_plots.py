@@ -1,0 +1,116 @@
+"""Figures of ``sepjax reproduce``, analogous to the paper's Figs. 8–14."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from sepjax.plots import _save  # noqa: E402
+
+
+def _label(case):
+    _, n, k = case
+    return f"n={n}, k_e={k:.3g} N/m"
+
+
+def _runs(res, i):
+    tr = res.trajectory
+    return (np.asarray(tr.t[i]), np.asarray(tr.y[i]), np.asarray(tr.stage[i]),
+            np.asarray(tr.compression_left[i]), np.asarray(tr.compression_right[i]),
+            np.asarray(tr.force_left[i]), np.asarray(tr.force_right[i]))  # fmt: skip
+
+
+def fig8(out: Path, res, params, cases, idx):
+    """Each gasket's compression against the sub-vehicle's relative displacement."""
+    fig, axs = plt.subplots(2, len(idx), figsize=(4.2 * len(idx), 6.5), sharey="row")
+    for col, i in enumerate(idx):
+        t, y, st, cl, cr, *_ = _runs(res, i)
+        n = int(cases[i][1])
+        gamma = (y[:, 3] - y[0, 3]) / float(params[i].tube.length)
+        inside = st == 2
+        for row, (c, side) in enumerate(((cl, "left"), (cr, "right"))):
+            ax = axs[row, col]
+            for g in range(n):
+                ax.plot(gamma[inside], c[inside, g] * 1e3, lw=0.7)
+            ax.set_title(f"{side}, {_label(cases[i])}", fontsize=9)
+            ax.set_xlabel("γ_t = relative displacement / L_la")
+            ax.set_ylabel("compression [mm]")
+            ax.grid(alpha=0.3)
+    fig.tight_layout()
+    _save(fig, out / "fig08_compression.png")
+
+
+def forces(out: Path, res, cases, idx, name):
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for i in idx:
+        t, y, st, cl, cr, fl, fr = _runs(res, i)
+        inside = st == 2
+        axs[0].plot(t[inside], fl[inside] / 1e3, label=_label(cases[i]))
+        axs[1].plot(t[inside], fr[inside] / 1e3, label=_label(cases[i]))
+    for ax, side in zip(axs, ("left F_L", "right F_R")):
+        ax.set_title(f"combined {side}")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("force [kN]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, out / name)
+
+
+def motion(out: Path, res, cases, idx, cols, labels, name, scale):
+    fig, axs = plt.subplots(2, len(cols) // 2, figsize=(4 * len(cols) // 2, 6.5), sharex=True)
+    for i in idx:
+        t, y, *_ = _runs(res, i)
+        for ax, c, s in zip(axs.flat, cols, scale):
+            ax.plot(t, y[:, c] * s, label=_label(cases[i]), lw=1)
+    for ax, lab in zip(axs.flat, labels):
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    for ax in axs[-1]:
+        ax.set_xlabel("t [s]")
+    axs.flat[0].legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, out / name)
+
+
+def fig12(out: Path, res, params, cases, idx, summaries=None):
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4))
+    for i in idx:
+        n = int(cases[i][1])
+        g = params[i].gaskets
+        x = (float(g.first) + np.arange(n) * float(g.spacing)) / float(params[i].tube.length)
+        for ax, field in zip(axs, ("max_comp_left", "max_comp_right")):
+            v = np.asarray(getattr(res.metrics, field)[i])[:n] * 1e3
+            ax.plot(x, v, "o-", ms=3, label=_label(cases[i]))
+    for ax, side in zip(axs, ("left", "right")):
+        ax.set_title(f"maximum compression, {side} gaskets")
+        ax.set_xlabel("γ_G = gasket position / L_la")
+        ax.set_ylabel("[mm]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, out / "fig12_max_compression.png")
+
+
+SUB = ([3, 4, 5, 9, 10, 11], ["x_s [m]", "y_s [mm]", "η2 [deg]", "ẋ_s [m/s]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
+       [1, 1e3, np.degrees(1), 1, 1e3, np.degrees(1)])  # fmt: skip
+UUV = ([0, 1, 2, 6, 7, 8], ["x_u [m]", "y_u [m]", "η1 [deg]", "ẋ_u [m/s]", "ẏ_u [m/s]", "η̇1 [deg/s]"],
+       [1, 1, np.degrees(1), 1, 1, np.degrees(1)])  # fmt: skip
+LATERAL = ([4, 5, 10, 11], ["y_s [mm]", "η2 [deg]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
+           [1e3, np.degrees(1), 1e3, np.degrees(1)])  # fmt: skip
+
+
+def write_all(out: Path, res, params, cases):
+    c1, c2 = [0, 1, 2], [3, 4, 5]
+    fig8(out, res, params, cases, c1)
+    forces(out, res, cases, c1, "fig09_forces.png")
+    motion(out, res, cases, c1, *SUB[:2], "fig10_sub_motion.png", SUB[2])
+    motion(out, res, cases, c1, *UUV[:2], "fig11_uuv_motion.png", UUV[2])
+    fig12(out, res, params, cases, c2)
+    motion(out, res, cases, c2, *LATERAL[:2], "fig13_sub_lateral.png", LATERAL[2])
+    forces(out, res, cases, c2, "fig14_forces.png")

@@ -1,0 +1,261 @@
+"""``sepjax reproduce``: the paper's two case studies (Chen et al. 2025, §4.2, §4.3).
+
+Case 1: n = 20 with k_e = 2.5e5, 5e5, 1e6 N/m. Case 2: n·k_e = 5e6 N/m with
+n = 10, 20, 40. Six hard-mode runs in one batch; figures like the paper's
+Figs. 8–14, summary.csv, table3.csv and report.md with each finding checked.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+
+from sepjax import batch
+from sepjax import metrics as mx
+from sepjax.config import Config
+from sepjax.io import write_text
+from sepjax.sweep import METRIC_KEYS, build
+
+CASES = [("1", 20, 2.5e5), ("1", 20, 5e5), ("1", 20, 1e6),
+         ("2", 10, 5e5), ("2", 20, 2.5e5), ("2", 40, 1.25e5)]  # fmt: skip
+# Paper Table 3 [mm], rows n = 10, 20, 40 (printed "30"; MODEL.md §11), bottom/middle/top.
+PAPER_TABLE3 = {
+    "left": {10: (0.5, 1.74, 9.37), 20: (0.5, 1.92, 9.46), 40: (0.5, 1.96, 9.58)},
+    "right": {10: (4.23, 9.23, 3.56), 20: (4.21, 8.57, 3.44), 40: (4.21, 8.54, 3.42)},
+}
+
+
+def regions(values: np.ndarray) -> tuple[float, float, float]:
+    """Means over the bottom, middle and top thirds: ⌊n/3⌋, n − 2⌊n/3⌋, ⌊n/3⌋ gaskets."""
+    n = len(values)
+    k = n // 3
+    return (
+        float(np.mean(values[:k])),
+        float(np.mean(values[k : n - k])),
+        float(np.mean(values[n - k :])),
+    )
+
+
+def run(cfg: Config, out: Path, *, progress=True, plots=True) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    points = [{"gaskets.count": n, "gaskets.stiffness": k} for _, n, k in CASES]
+    params = build(cfg, points, contact="hard")
+    res = batch.evaluate(batch.stack(params), chunk=len(points), keep_trajectory=True,
+                         progress=progress)  # fmt: skip
+    summaries = [mx.summary(res.sample(i), params[i]) for i in range(len(points))]
+    _summary_csv(out, summaries, res)
+    t3 = _table3(out, summaries)
+    if plots:
+        from sepjax import paper_plots
+
+        paper_plots.write_all(out, res, params, CASES)
+    findings = check_findings(summaries, res, params)
+    write_text(out / "report.md", _report(t3, findings, summaries, res))
+    return {"summaries": summaries, "table3": t3, "findings": findings}
+
+
+def _summary_csv(out, summaries, res):
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["case", "count", "stiffness", *METRIC_KEYS, "status"])
+    for (case, n, k), s, st in zip(CASES, summaries, res.status):
+        w.writerow([case, n, repr(k), *("" if s[m] is None else repr(s[m]) for m in METRIC_KEYS),
+                    batch.STATUS[int(st)]])  # fmt: skip
+    write_text(out / "summary.csv", buf.getvalue())
+
+
+def _table3(out, summaries):
+    rows = []
+    for (case, n, k), s in zip(CASES, summaries):
+        if case != "2":
+            continue
+        for side in ("left", "right"):
+            b, m, t = regions(np.asarray(s[f"max_compression_{side}_mm"]))
+            rows.append({"side": side, "count": n, "stiffness": k, "bottom_mm": b, "middle_mm": m,
+                         "top_mm": t})  # fmt: skip
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    cols = ["side", "count", "stiffness", "bottom_mm", "middle_mm", "top_mm"]
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([r["side"], r["count"], repr(r["stiffness"]),
+                    *(repr(r[c]) for c in cols[3:])])  # fmt: skip
+    write_text(out / "table3.csv", buf.getvalue())
+    return rows
+
+
+def _peak(res, i, col, stage_only=True):
+    tr = res.trajectory
+    st = np.asarray(tr.stage[i])
+    v = np.abs(np.asarray(tr.y[i])[:, col])
+    return float(v[st == 2].max()) if stage_only else float(v.max())
+
+
+def _verdict(ok):
+    return "holds" if ok else "does not hold"
+
+
+def _monotone(v, increasing):
+    d = np.diff(v)
+    return bool(np.all(d > 0)) if increasing else bool(np.all(d < 0))
+
+
+def check_findings(summaries, res, params) -> list[dict]:
+    """Each of the paper's findings (§4.2, §4.3, conclusions) against this run."""
+    c1, c2 = [0, 1, 2], [3, 4, 5]
+    pitch = np.array([s["pitch_sub_deg"] for s in summaries])
+    load = np.array([s["peak_load_N"] for s in summaries])
+    uuv = np.array([s["pitch_uuv_deg"] for s in summaries])
+    fluct = np.array([s["load_fluctuation_N"] for s in summaries])
+    exit_t = np.array([np.nan if s["exit_time_s"] is None else s["exit_time_s"] for s in summaries])
+    lateral = np.array([_peak(res, i, 4) * 1e3 for i in range(6)])
+    lat_v = np.array([_peak(res, i, 10) for i in range(6)])
+    eta1_end = np.array(
+        [np.degrees(float(np.asarray(res.trajectory.y[i])[-1, 2])) for i in range(6)]
+    )
+    eta10 = np.degrees(float(params[0].uuv.pitch))
+
+    def fmt(v, unit, idx):
+        return ", ".join(f"{v[i]:.4g}" for i in idx) + f" {unit}"
+
+    def left_rises(i):
+        c = np.asarray(summaries[i]["max_compression_left_mm"])
+        b, m, t = regions(c)
+        return t > m > b, (b, m, t)
+
+    def right_middle(i):
+        c = np.asarray(summaries[i]["max_compression_right_mm"])
+        b, m, t = regions(c)
+        return m > b and m > t, (b, m, t)
+
+    f = []
+    f.append(
+        {
+            "where": "§4.2, Fig. 10; conclusion 1",
+            "claim": "the sub-vehicle's pitch falls as k_e rises",
+            "holds": _monotone(pitch[c1], False),
+            "numbers": f"peak |η2| at k_e = 2.5e5, 5e5, 1e6 N/m: {fmt(pitch, 'deg', c1)}",
+        }
+    )
+    f.append(
+        {
+            "where": "§4.2; conclusion 1",
+            "claim": "the load rises with k_e",
+            "holds": _monotone(load[c1], True),
+            "numbers": f"peak max(F_L, F_R): {fmt(load, 'N', c1)}",
+        }
+    )
+    f.append(
+        {
+            "where": "§4.2, Fig. 10",
+            "claim": "lateral displacement and velocity fall as k_e rises",
+            "holds": _monotone(lateral[c1], False) and _monotone(lat_v[c1], False),
+            "numbers": f"peak |y_s|: {fmt(lateral, 'mm', c1)}; peak |ẏ_s|: {fmt(lat_v, 'm/s', c1)}",
+        }
+    )
+    spread = (np.nanmax(exit_t[c1]) - np.nanmin(exit_t[c1])) / np.nanmean(exit_t[c1])
+    f.append(
+        {
+            "where": "§4.2, Fig. 10",
+            "claim": "the axial motion barely depends on k_e",
+            "holds": bool(spread < 0.02),
+            "numbers": f"exit times {fmt(exit_t, 's', c1)} (spread {spread:.2%})",
+        }
+    )
+    f.append(
+        {
+            "where": "§4.2, Fig. 11",
+            "claim": "stiffer gaskets suppress the UUV's pitching",
+            "holds": _monotone(uuv[c1], False),
+            "numbers": f"peak |η1 − η10| in the tube: {fmt(uuv, 'deg', c1)}",
+        }
+    )
+    f.append(
+        {
+            "where": "§4.2, Fig. 11",
+            "claim": "the UUV does not return to constant-speed sailing",
+            "holds": bool(np.all(np.abs(eta1_end[c1] - eta10) > 0.5)),
+            "numbers": f"η1 at the end: {fmt(eta1_end, 'deg', c1)} (η10 = {eta10:.3g} deg)",
+        }
+    )
+    lr = [left_rises(i) for i in c1 + c2]
+    f.append(
+        {
+            "where": "§4.2, Fig. 8; §4.3, Fig. 12",
+            "claim": "left gaskets' maximum compression grows towards the top of the tube",
+            "holds": all(x[0] for x in lr),
+            "numbers": "bottom/middle/top means: "
+            + "; ".join(f"{x[1][0]:.3g}/{x[1][1]:.3g}/{x[1][2]:.3g} mm" for x in lr),
+        }
+    )
+    rm = [right_middle(i) for i in c1 + c2]
+    f.append(
+        {
+            "where": "§4.2, Fig. 8; §4.3, Fig. 12",
+            "claim": "right gaskets' maximum compression peaks in the middle",
+            "holds": all(x[0] for x in rm),
+            "numbers": "bottom/middle/top means: "
+            + "; ".join(f"{x[1][0]:.3g}/{x[1][1]:.3g}/{x[1][2]:.3g} mm" for x in rm),
+        }
+    )
+    rel = np.ptp(pitch[c2]) / np.mean(pitch[c2])
+    f.append(
+        {
+            "where": "§4.3, Fig. 13; conclusion 2",
+            "claim": "at fixed n·k_e the count barely moves the sub-vehicle's motion",
+            "holds": bool(rel < 0.1),
+            "numbers": f"peak |η2| at n = 10, 20, 40: {fmt(pitch, 'deg', c2)} (spread {rel:.1%}); peak |y_s|: {fmt(lateral, 'mm', c2)}",
+        }
+    )
+    f.append(
+        {
+            "where": "§4.3, Fig. 13",
+            "claim": "more gaskets raise lateral displacement and pitch slightly",
+            "holds": _monotone(lateral[c2], True) and _monotone(pitch[c2], True),
+            "numbers": f"peak |y_s|: {fmt(lateral, 'mm', c2)}; peak |η2|: {fmt(pitch, 'deg', c2)}",
+        }
+    )
+    f.append(
+        {
+            "where": "§4.3, Fig. 14; conclusion 2",
+            "claim": "fewer gaskets make the right-side load fluctuate more",
+            "holds": _monotone(fluct[c2], False),
+            "numbers": f"total variation of F_R in the tube at n = 10, 20, 40: {fmt(fluct, 'N', c2)}",
+        }
+    )
+    for x in f:
+        x["verdict"] = _verdict(x["holds"])
+    return f
+
+
+def _report(t3, findings, summaries, res) -> str:
+    lines = ["# Reproduction of Chen et al. (2025), §4.2 and §4.3", "",
+             "Six hard-mode runs (the paper's switch functions) through the batch API. "
+             "Paper values from its Table 3; its row n3 = 30 is n = 40 (MODEL.md §11).", ""]  # fmt: skip
+    bad = [i for i, s in enumerate(res.status) if s != batch.OK]
+    if bad:
+        lines += [
+            f"**Warning:** runs {bad} went non-finite; their numbers are not trustworthy.",
+            "",
+        ]
+    lines += ["## Table 3: mean maximum compression by region [mm]", "",
+              "| side | n | k_e [N/m] | bottom (here / paper) | middle (here / paper) | top (here / paper) |",
+              "|---|---|---|---|---|---|"]  # fmt: skip
+    for r in t3:
+        p = PAPER_TABLE3[r["side"]][r["count"]]
+        lines.append(f"| {r['side']} | {r['count']} | {r['stiffness']:.3g} | {r['bottom_mm']:.3g} / {p[0]} | "
+                     f"{r['middle_mm']:.3g} / {p[1]} | {r['top_mm']:.3g} / {p[2]} |")  # fmt: skip
+    lines += ["", "## The paper's findings, checked", "",
+              "| where | finding | here | numbers |", "|---|---|---|---|"]  # fmt: skip
+    for x in findings:
+        lines.append(f"| {x['where']} | {x['claim']} | **{x['verdict']}** | {x['numbers']} |")
+    lines += ["", "## Runs", "", "| case | n | k_e [N/m] | " + " | ".join(METRIC_KEYS) + " | strikes |",
+              "|---|---|---|" + "---|" * (len(METRIC_KEYS) + 1)]  # fmt: skip
+    for (case, n, k), s in zip(CASES, summaries):
+        vals = " | ".join("n/a" if s[m] is None else f"{s[m]:.4g}" for m in METRIC_KEYS)
+        strikes = ", ".join(x["kind"] for x in s["strikes"]) or "none"
+        lines.append(f"| {case} | {n} | {k:.3g} | {vals} | {strikes} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,70 @@
+"""Batch API: vmap equals a loop, sharding equals one device, a broken sample is flagged."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from conftest import SHORT, make_params
+
+from sepjax import batch, integrate
+
+
+@pytest.fixture(scope="module")
+def family():
+    ks = (2.5e5, 5e5, 1e6)
+    ns = (10, 20, 40)
+    return [make_params(*SHORT, 'sim.contact="hard"', f"gaskets.stiffness={k}",
+                        f"gaskets.count={n}") for k, n in zip(ks, ns)]  # fmt: skip
+
+
+def test_a_batch_equals_a_loop_of_single_runs(family):
+    res = batch.evaluate(batch.stack(family), chunk=2)  # two chunks, the last one padded
+    assert res.ok.all()
+    for i, p in enumerate(family):
+        single = integrate.simulate(p).metrics
+        for name, a, b in zip(single._fields, single, res.sample(i)):
+            np.testing.assert_allclose(b, np.asarray(a), rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+def test_a_broken_sample_is_flagged_and_the_others_are_intact(family):
+    broken = family[1].replace(gaskets=family[1].gaskets.replace(stiffness=5e9))
+    res = batch.evaluate(batch.stack([family[0], broken, family[2]]), chunk=3)
+    assert list(res.status) == [batch.OK, batch.NONFINITE, batch.OK]
+    good = batch.evaluate(batch.stack([family[0], family[2]]), chunk=3)
+    for name, a, b in zip(res.metrics._fields, res.metrics, good.metrics):
+        np.testing.assert_array_equal(np.asarray(a)[[0, 2]], np.asarray(b), err_msg=name)
+
+
+def test_samples_that_differ_in_a_static_setting_are_refused(family):
+    other = make_params(*SHORT, 'sim.contact="smooth"')
+    with pytest.raises(ValueError, match="static setting"):
+        batch.stack([family[0], other])
+
+
+SHARDED = textwrap.dedent("""
+    import jax, numpy as np
+    jax.config.update("jax_enable_x64", True)
+    from sepjax import batch
+    from sepjax.config import Config
+    ps = [Config.load(None, [*{short!r}, 'sim.contact="hard"', f"gaskets.stiffness={{k}}"]).params()[0]
+          for k in (2e5, 4e5, 8e5)]
+    assert len(jax.devices()) == 2
+    b = batch.stack(ps)
+    two = batch.evaluate(b, chunk=4)
+    one = batch.evaluate(b, chunk=4, devices=jax.devices()[:1])
+    for name, a, c in zip(two.metrics._fields, two.metrics, one.metrics):
+        np.testing.assert_allclose(a, c, rtol=1e-12, atol=1e-12, err_msg=name)
+    print("SHARDED-OK", len(ps))
+""")
+
+
+def test_sharded_over_two_host_devices_equals_one_device():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    code = SHARDED.format(short=SHORT)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "SHARDED-OK 3" in out.stdout

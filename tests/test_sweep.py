@@ -1,0 +1,72 @@
+"""``sepjax sweep``: grids, Monte Carlo draws, exact CSV, resume."""
+
+import csv
+import json
+
+import pytest
+from conftest import SHORT
+
+from sepjax import cli, sweep
+
+SETS = [a for s in SHORT for a in ("--set", s)]
+
+
+def _rows(path):
+    return list(csv.DictReader(open(path)))
+
+
+def test_grid_sweep_writes_the_product_grid_in_full_precision(tmp_path):
+    out = tmp_path / "grid"
+    argv = ["sweep", *SETS, "--grid", "gaskets.stiffness=2.5e5,1e6", "--grid",
+            "gaskets.count=10,20", "--chunk", "3", "--out", str(out)]  # fmt: skip
+    assert cli.main(argv) == 0
+    rows = _rows(out / "sweep.csv")
+    assert len(rows) == 4
+    assert list(rows[0])[:2] == ["gaskets.stiffness", "gaskets.count"]
+    assert set(sweep.METRIC_KEYS) <= set(rows[0])
+    assert all(r["status"] == "ok" for r in rows)
+    # the row for (1e6, 20) equals a single `sepjax simulate` of that point
+    single = tmp_path / "single"
+    assert cli.main(["simulate", *SETS, "--set", "gaskets.stiffness=1e6", "--set",
+                     "gaskets.count=20", "--out", str(single), "--no-plots"]) == 0  # fmt: skip
+    s = json.loads((single / "summary.json").read_text())
+    r = rows[3]
+    assert float(r["gaskets.stiffness"]) == 1e6 and int(r["gaskets.count"]) == 20
+    for k in ("pitch_sub_deg", "peak_load_N", "exit_time_s"):
+        assert float(r[k]) == pytest.approx(s[k], rel=1e-12), k
+    for key in ("gaskets_stiffness", "gaskets_count"):
+        assert (out / f"sweep_{key}.png").stat().st_size > 0
+
+
+def test_monte_carlo_sweep_and_resume(tmp_path):
+    out = tmp_path / "mc"
+    argv = ["sweep", *SETS, "--samples", "5", "--vary", "uuv.speed=uniform:0.8:1.2",
+            "--vary", "launch.force=normal:145600:2000", "--seed", "3", "--chunk", "2",
+            "--out", str(out), "--no-plots"]  # fmt: skip
+    assert cli.main(argv) == 0
+    full = _rows(out / "sweep.csv")
+    assert len(full) == 5 and len({r["uuv.speed"] for r in full}) == 5
+    # Drop the last chunk as if the run had been stopped, then resume.
+    lines = (out / "sweep.csv").read_text().splitlines(keepends=True)
+    (out / "sweep.csv").write_text("".join(lines[:3]))
+    assert cli.main(["sweep", "--resume", str(out), "--chunk", "2", "--no-plots"]) == 0
+    assert _rows(out / "sweep.csv") == full
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--grid", "gaskets.stiffness=-1,2"], "gaskets.stiffness"),
+        (["--grid", "gasket.stiffness=1,2"], "unknown section [gasket]"),
+        (["--samples", "3", "--vary", "uuv.speed=beta:1:2"], "must be uniform or normal"),
+        (["--samples", "3"], "needs at least one --vary"),
+        (
+            ["--grid", "gaskets.count=10", "--samples", "2", "--vary", "uuv.speed=uniform:1:2"],
+            "not both",
+        ),
+    ],
+)
+def test_bad_sweeps_get_one_line_and_exit_2(tmp_path, capsys, argv, message):
+    assert cli.main(["sweep", *argv, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
