@@ -311,6 +311,40 @@ class Sim(_Leaves):
         return self.contact == "smooth"
 
 
+# RK4 is stable on the imaginary axis for |λ dt| ≤ 2√2 (an undamped oscillator).
+RK4_LIMIT = 2.0 * np.sqrt(2.0)
+# Smooth mode's s_y = σ(δ/ε) raises d(k δ s_y)/dδ to k·max(σ(u) + u σ'(u)) ≈ 1.0998 k.
+_u = np.linspace(-20.0, 20.0, 200001)
+_sig = 1.0 / (1.0 + np.exp(-_u))
+SMOOTH_STIFFENING = float(np.max(_sig * (1.0 + _u * (1.0 - _sig))))
+
+
+def stiffest_contact(params) -> tuple[float, int]:
+    """Highest natural frequency [rad/s] of the sub-vehicle on its gaskets, and the count.
+
+    Every gasket of the layout on both walls in contact (as at the start of
+    stage 2, when all are preloaded), lateral and pitch modes coupled, each body
+    pair on its reduced mass and inertia; the sub-vehicle is scanned through
+    the tube so the lever arms of the stiffest position count.
+    """
+    g, s, u, t = params.gaskets, params.sub, params.uuv, params.tube
+    n = int(np.ceil(np.max(g.count) - 1e-9))
+    k = float(np.max(g.stiffness)) * (SMOOTH_STIFFENING if params.sim.smooth else 1.0)
+    x = float(np.min(g.first)) + np.arange(n) * float(np.min(g.spacing))
+    m_s, m_u = float(np.min(s.mass)), float(np.min(u.mass))
+    j_s, j_u = float(np.min(s.inertia)), float(np.min(u.inertia))
+    mu, j = m_s * m_u / (m_s + m_u), j_s * j_u / (j_s + j_u)
+    l1, l2 = float(s.tail_length), float(s.head_length)
+    omega = 0.0
+    for x_s in np.linspace(l1, float(t.length) + l1, 65):
+        d = x - x_s
+        d = d[(d >= -l1) & (d <= l2)]
+        stiff = 2.0 * k * np.array([[d.size, d.sum()], [d.sum(), (d * d).sum()]])
+        scale = np.diag([mu**-0.5, j**-0.5])
+        omega = max(omega, float(np.sqrt(max(np.linalg.eigvalsh(scale @ stiff @ scale)))))
+    return omega, n
+
+
 @pytree_dataclass
 class Params:
     """Everything one separation needs. Cross-section checks run here."""
@@ -336,6 +370,12 @@ class Params:
                 self, "tube", dataclasses.replace(self.tube, length=s.tail_length + s.head_length)
             )
         g = self.gaskets
+        check(
+            "gaskets.first",
+            g.first,
+            bool(np.all(g.first < self.tube.length)),
+            f"< tube.length = {_show(self.tube.length)} m (the first gasket sits inside the tube)",
+        )
         if g.spacing is None:
             spacing = (self.tube.length - 2 * g.first) / (np.ceil(g.count) - 1)
             object.__setattr__(self, "gaskets", dataclasses.replace(g, spacing=spacing))
@@ -382,6 +422,16 @@ class Params:
             self.launch.time,
             bool(np.all(self.launch.time < self.sim.duration)),
             f"< sim.duration = {self.sim.duration:g} s",
+        )
+        omega, n = stiffest_contact(self)
+        bound = RK4_LIMIT / omega if omega > 0 else np.inf
+        check(
+            "sim.dt",
+            self.sim.dt,
+            bool(np.all(self.sim.dt <= bound)),
+            f"<= {bound:.3g} s for RK4 to stay stable on the stiffest gasket contact of this "
+            f"layout ({omega:.4g} rad/s with all {n} gaskets engaged on both walls; "
+            f"RK4 needs ω·dt <= {RK4_LIMIT:.3f})",
         )
 
     @property

@@ -5,6 +5,7 @@ import subprocess
 import sys
 import textwrap
 
+import jax
 import numpy as np
 import pytest
 from conftest import SHORT, make_params
@@ -30,7 +31,12 @@ def test_a_batch_equals_a_loop_of_single_runs(family):
 
 
 def test_a_broken_sample_is_flagged_and_the_others_are_intact(family):
-    broken = family[1].replace(gaskets=family[1].gaskets.replace(stiffness=5e9))
+    # 5e9 N/m is past the RK4 bound at this step, so it must skip validation (as
+    # inside jit); the rollout then blows up.
+    def stiff(path, x):
+        return 5e9 if [k.name for k in path[-2:]] == ["gaskets", "stiffness"] else x
+
+    broken = jax.tree_util.tree_map_with_path(stiff, family[1])
     res = batch.evaluate(batch.stack([family[0], broken, family[2]]), chunk=3)
     assert list(res.status) == [batch.OK, batch.NONFINITE, batch.OK]
     good = batch.evaluate(batch.stack([family[0], family[2]]), chunk=3)

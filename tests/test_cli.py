@@ -63,9 +63,8 @@ def test_out_refuses_a_non_empty_folder(tmp_path, capsys):
 
 
 def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
-    """RK4 at dt = 0.01 s is unstable on 5e7 N/m gaskets (ω dt ≈ 13 > 2.8)."""
-    args = ["--set", "sim.dt=0.01", "--set", "sim.save_every=1", "--set", "sim.duration=1.5",
-            "--set", "gaskets.stiffness=5e7"]  # fmt: skip
+    """An absurd cross-flow drag coefficient overflows the sub-vehicle's state in stage 2."""
+    args = ["--set", "sub.crossflow_cd=1e12", "--set", "sim.duration=0.6"]
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "sepjax.cli", "simulate", "--out", str(out), *args],
                        capture_output=True, text=True)  # fmt: skip
@@ -74,3 +73,31 @@ def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
     assert len(lines) == 1 and "not finite at t = 0.5" in lines[0] and "(stage 2)" in lines[0]
     assert "last finite state" in lines[0]
     assert not out.exists()  # nothing untrustworthy is written
+
+
+def test_a_wall_strike_is_a_finding_the_run_still_completes(tmp_path, capsys):
+    """Two soft gaskets at the bottom cannot hold the sub-vehicle off the wall."""
+    out = tmp_path / "strike"
+    args = ["--set", "gaskets.count=2", "--set", "gaskets.stiffness=5e4", "--set",
+            "gaskets.spacing=0.05", "--no-plots"]  # fmt: skip
+    assert cli.main(["simulate", "--out", str(out), *SHORT, *args]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    wall = [x for x in s["strikes"] if x["kind"] == "wall"]
+    assert wall and wall[0]["time_s"] > 0.5 and wall[0]["side"] in ("left", "right")
+    assert 0 <= wall[0]["x_m"] <= 3.4866 + 1e-9
+    assert s["min_clearance_mm"] < 0
+    err = capsys.readouterr().err
+    assert "sepjax: warning: wall at t = " in err
+
+
+def test_the_same_config_writes_bit_identical_files(tmp_path):
+    runs = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        assert cli.main(["simulate", "--out", str(out), *SHORT, "--no-plots"]) == 0
+        runs.append(out)
+    for name in ("summary.json", "config.toml"):
+        assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
+    a, b = np.load(runs[0] / "trajectory.npz"), np.load(runs[1] / "trajectory.npz")
+    for key in a.files:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)

@@ -35,3 +35,36 @@ def test_gasket_count_is_data_under_vmap():
         jnp.array([5.0, 20.0, 40.0])
     )
     assert list(map(float, sums)) == [5.0, 20.0, 40.0]
+
+
+def _with_dt(params, dt):
+    """``params`` with sim.dt replaced without validation (as a tracer would be)."""
+
+    def swap(path, x):
+        return dt if [k.name for k in path[-2:]] == ["sim", "dt"] else x
+
+    return jax.tree_util.tree_map_with_path(swap, params)
+
+
+def test_a_step_past_the_rk4_bound_is_refused_with_the_bound():
+    from sepjax.config import Config, ConfigError
+
+    with pytest.raises(ConfigError) as e:
+        Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=0.01", "sim.save_every=1"]).params()
+    msg = str(e.value)
+    assert msg.startswith("sim.dt = 0.01: must be <= 0.00147 s for RK4 to stay stable")
+    assert "all 20 gaskets" in msg and "\n" not in msg
+
+
+def test_the_rk4_bound_separates_stable_from_unstable_steps():
+    """Below the bound the stiff layout stays finite; at twice it, it blows up."""
+    from sepjax.config import Config
+    from sepjax.integrate import simulate
+    from sepjax.params import RK4_LIMIT, stiffest_contact
+
+    p, _ = Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=5e-4", "sim.save_every=1",
+                              'sim.contact="hard"', "sim.duration=1.0"]).params()  # fmt: skip
+    omega, _ = stiffest_contact(p)
+    bound = RK4_LIMIT / omega
+    assert bool(simulate(_with_dt(p, 0.95 * bound)).ok)
+    assert not bool(simulate(_with_dt(p, 2.0 * bound)).ok)
