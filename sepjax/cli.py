@@ -46,6 +46,11 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--force", action="store_true", help="write into a non-empty --out")
     sw.add_argument("--resume", type=Path, metavar="DIR", help="continue the sweep in DIR")
     sw.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    fh = sub.add_parser("fit-hydro", help="fit the UUV's cl, cd, cm polynomials to a CFD table")
+    fh.add_argument("table", type=Path, help="CSV with columns alpha_deg, cl, cd, cm")
+    fh.add_argument("--degree", type=int, default=3, help="polynomial degree (default 3)")
+    fh.add_argument("--json", action="store_true", help="print JSON with the fit's rms")
+    fh.add_argument("--out", type=Path, help="folder for the data-against-fit plot")
     rp = sub.add_parser("reproduce", help="the paper's case studies (§4.2, §4.3), hard mode")
     _common(rp)
     rp.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
@@ -171,6 +176,28 @@ def _sweep_cmd(args) -> int:
     return 0
 
 
+def _fit_hydro_cmd(args) -> int:
+    from sepjax import hydro
+
+    try:
+        f = hydro.fit(args.table, args.degree)
+    except hydro.TableError as e:
+        raise ConfigError(str(e)) from None
+    if args.json:
+        print(json.dumps(f))
+    else:
+        print(f"# fitted to {args.table} (degree {args.degree}, α in rad)")
+        print("[uuv]")
+        for c in ("cl", "cd", "cm"):
+            print(f"{c} = [{', '.join(repr(x) for x in f[c])}]  # rms {f['rms'][c]:.3g}")
+    if args.out is not None:
+        from sepjax import plots as pl
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        pl.hydro_fit(args.out / "hydro_fit.png", hydro.read_table(args.table, hydro.UUV_COLUMNS), f)
+    return 0
+
+
 def _reproduce_cmd(args) -> int:
     from sepjax import reproduce
 
@@ -192,6 +219,8 @@ def main(argv=None) -> int:
             return _sweep_cmd(args)
         if args.command == "reproduce":
             return _reproduce_cmd(args)
+        if args.command == "fit-hydro":
+            return _fit_hydro_cmd(args)
         return _simulate_cmd(args)
     except ConfigError as e:
         print(f"sepjax: error: {e}", file=sys.stderr)

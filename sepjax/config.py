@@ -193,10 +193,15 @@ class Config:
         v = {s: dict(self.values.get(s, {})) for s in SCHEMA}
         table = v["sub"].pop("normal_coefficient_table", None)
         if table is not None:
-            raise ConfigError(
-                f"sub.normal_coefficient_table = {table!r}: tabulated sectional loads are not "
-                "implemented yet; remove the key to use the cross-flow law"
-            )
+            from sepjax.hydro import CnTable
+
+            path = Path(table)
+            if not path.is_absolute():
+                path = self.base_dir / path
+            try:
+                v["sub"]["cn_table"] = CnTable.load(path)
+            except ValueError as e:
+                raise ConfigError(f"sub.normal_coefficient_table: {e}") from None
         uuv = v["uuv"]
         for k in TRIM_KEYS:
             if uuv.get(k) == "trim":
@@ -250,6 +255,8 @@ def as_run(params, trim=None) -> dict:
             "tail_length": num(s.tail_length), "head_length": num(s.head_length),
             "crossflow_cd": num(s.crossflow_cd), "axial_cd": num(s.axial_cd),
             "added_mass": bool(s.added_mass),
+            # an absolute path, so the written config finds the table from anywhere
+            **({"normal_coefficient_table": s.cn_table.source} if s.cn_table is not None else {}),
         },
         "tube": {"x": num(t.x), "y": num(t.y), "radius": num(t.radius), "length": num(t.length),
                  "flooded": bool(t.flooded)},

@@ -132,7 +132,15 @@ def sub_hydro(v_s_b, omega_s, eta2, xi_e, raw_xi_e, params, smooth: bool):
     half = 0.5 * (s.head_length - xi_e)
     xi = xi_e + half * (nodes + 1.0)
     w = w0 + omega_s * xi
-    n = -rho * s.radius * s.crossflow_cd * w * jnp.abs(w)  # ½ ρ (2 R_s) C_dc
+    if s.cn_table is None:
+        n = -rho * s.radius * s.crossflow_cd * w * jnp.abs(w)  # ½ ρ (2 R_s) C_dc
+    else:
+        # n = ½ ρ V² (2 R_s) c_n(α), α = atan2(−w, u); V > 0 whenever the sub moves
+        # with the UUV, and the floor keeps atan2's gradient finite at rest.
+        v2 = u * u + w * w
+        safe = v2 > 1e-24
+        alpha = jnp.arctan2(-w, jnp.where(safe, u, 1.0))
+        n = jnp.where(safe, rho * s.radius * v2 * s.cn_table(alpha), 0.0)
     normal = half * jnp.sum(weights * n)
     moment = half * jnp.sum(weights * xi * n)
     exposed = geo.step(s.head_length - raw_xi_e, params.sim.eps_station, smooth)

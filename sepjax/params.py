@@ -148,7 +148,11 @@ class UUV(_Leaves):
 
 @pytree_dataclass
 class Sub(_Leaves):
-    """The sub-vehicle: a cylinder of radius R_s from −l_s1 (tail) to l_s2 (head) [m]."""
+    """The sub-vehicle: a cylinder of radius R_s from −l_s1 (tail) to l_s2 (head) [m].
+
+    ``cn_table`` (a ``hydro.CnTable``) replaces the cross-flow law of the
+    sectional normal force by the tabulated c_n(α) (MODEL.md §4.6).
+    """
 
     mass: float = 1195.0
     inertia: float = 2050.0
@@ -157,6 +161,7 @@ class Sub(_Leaves):
     head_length: float = 2.6
     crossflow_cd: float = 1.2
     axial_cd: float = 0.3
+    cn_table: object = None  # hydro.CnTable replacing the cross-flow law, or None
     added_mass: bool = static(False)
 
     _static_names = ("added_mass",)

@@ -80,6 +80,8 @@ def write_all(out: Path, arrays, params):
     motion(arrays, params, out / "motion.png")
     compression(arrays, params, out / "compression.png")
     forces(arrays, params, out / "forces.png")
+    if params.sub.cn_table is not None:
+        cn_table(out / "normal_coefficient.png", params.sub.cn_table)
 
 
 def sweep_plots(out: Path, keys, table, metric_keys):
@@ -103,3 +105,35 @@ def sweep_plots(out: Path, keys, table, metric_keys):
             ax.set_xlabel(key)
         fig.tight_layout()
         _save(fig, out / f"sweep_{key.replace('.', '_')}.png")
+
+
+def hydro_fit(path: Path, table, fit):
+    """Data against fitted polynomials, like the paper's Fig. 4."""
+    a = table["alpha_deg"]
+    fine = np.linspace(a.min(), a.max(), 400)
+    fig, axs = plt.subplots(1, 3, figsize=(12, 3.6))
+    for ax, c in zip(axs, ("cl", "cd", "cm")):
+        ax.plot(a, table[c], "o", ms=4, label="table")
+        ax.plot(fine, np.polynomial.polynomial.polyval(np.radians(fine), fit[c]), label="fit")
+        ax.set_xlabel("α [deg]")
+        ax.set_ylabel(c.upper().replace("C", "C_", 1))
+        ax.set_title(f"rms {fit['rms'][c]:.2g}", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def cn_table(path: Path, table):
+    """The sub-vehicle's c_n(α) table and its interpolant, like the paper's Fig. 5."""
+    a = np.asarray(table.alpha)
+    fine = np.linspace(a.min(), a.max(), 2000)
+    fig, ax = plt.subplots(figsize=(6, 3.8))
+    ax.plot(np.degrees(a), np.asarray(table.cn), ".", ms=3, label="table")
+    ax.plot(np.degrees(fine), np.asarray(table(fine)), lw=1, label="monotone cubic")
+    ax.set_xlabel("α [deg]")
+    ax.set_ylabel("c_n")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
