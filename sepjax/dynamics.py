@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from sepjax import added_mass as am
 from sepjax import forces as fz
 from sepjax import geometry as geo
 
@@ -74,12 +75,18 @@ def stage1_accelerations(q, qd, params, uuv_force, uuv_moment):
     b_s, _, xi_b = fz.sub_buoyancy(eta1, 0.0, params.sub.tail_length, params, True)
     p_b = p + jnp.stack([0.0, xi_b])
     m = m_u + m_s
-    j = params.uuv.inertia + params.sub.inertia + m_s * jnp.dot(p, p)
-    f = uuv_force + g_s + b_s + m_s * w1**2 * p
-    mom = uuv_moment + geo.cross(p, g_s) + geo.cross(p_b, b_s)
-    # Eliminate a_u from the 3×3 system [[m I, m_s k×p], [m_s p×, j]].
-    eta1_dd = (mom - m_s * geo.cross(p, f) / m) / (j - m_s**2 * jnp.dot(p, p) / m)
-    a_u = (f - m_s * eta1_dd * jnp.stack([-p[1], p[0]])) / m
+    x_a, z_a, m_a = am.uuv_coefficients(params)
+    f_v, m_v = am.uuv_velocity_terms(uuv_velocity_b(q, qd), w1, params)
+    j = params.uuv.inertia + params.sub.inertia + m_s * jnp.dot(p, p) + m_a
+    f = uuv_force + g_s + b_s + m_s * w1**2 * p + f_v
+    mom = uuv_moment + geo.cross(p, g_s) + geo.cross(p_b, b_s) + m_v
+    # Eliminate a_u from [[diag(m + X, m + Z), m_s k×p], [m_s p×, j]] (X = Z = 0
+    # without UUV added mass).
+    mx, mz = m + x_a, m + z_a
+    eta1_dd = (mom + m_s * (p[1] * f[0] / mx - p[0] * f[1] / mz)) / (
+        j - m_s**2 * (p[1] ** 2 / mx + p[0] ** 2 / mz)
+    )
+    a_u = (f - m_s * eta1_dd * jnp.stack([-p[1], p[0]])) / jnp.stack([mx, mz])
     zero = jnp.zeros(3)
     return jnp.concatenate([geo.b_to_a(a_u, eta1), eta1_dd[None], zero])
 
@@ -108,20 +115,26 @@ def interaction(q, params, switches: Switches, smooth: bool):
 
 def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment):
     """Newton–Euler for each body (eq 36): q̈ and the Aux."""
-    m_u, m_s = params.uuv.mass, params.sub.mass
+    m_s = params.sub.mass
     eta1, x_s, eta2 = q[2], q[3], q[5]
     w1 = qd[2]
     f_int, m_int_sub, m_int_uuv, aux = interaction(q, params, switches, smooth)
 
-    a_u = (uuv_force - f_int) / m_u
-    eta1_dd = (uuv_moment + m_int_uuv) / params.uuv.inertia
+    a_u, eta1_dd = am.uuv_accelerations(
+        uuv_force - f_int, uuv_moment + m_int_uuv, uuv_velocity_b(q, qd), w1, params
+    )
 
     xi_e, raw = geo.exposed_start(x_s, eta2, params, smooth)
     v_s = sub_velocity_b(q, qd, params)
     h_force, h_moment = fz.sub_hydro(v_s, w1 + qd[5], eta2, xi_e, raw, params, smooth)
     b_force, b_moment, _ = fz.sub_buoyancy(eta1, eta2, xi_e, params, False)
     g_s = fz.weight(m_s, eta1, params.env.g)
-    a_s = (g_s + h_force + b_force + f_int) / m_s
+    f_s, m_s_total = g_s + h_force + b_force + f_int, h_moment + b_moment + m_int_sub
+    if params.sub.added_mass:
+        xi_e_dot = am.exposed_rate(q, qd, params, smooth)[1]
+        a_s, w_dot = am.sub_solve(f_s, m_s_total, v_s, w1 + qd[5], eta2, xi_e, xi_e_dot, params)
+    else:
+        a_s, w_dot = f_s / m_s, m_s_total / params.sub.inertia
 
     xd_s, yd_s = qd[3], qd[4]
     px, py = sub_centroid_b(q, params)
@@ -132,7 +145,7 @@ def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment
         ]
     )
     rel = a_s - a_u - known  # = (−ÿ_s, ẍ_s)
-    eta2_dd = (h_moment + b_moment + m_int_sub) / params.sub.inertia - eta1_dd
+    eta2_dd = w_dot - eta1_dd
     qdd = jnp.concatenate([geo.b_to_a(a_u, eta1), jnp.stack([eta1_dd, rel[1], -rel[0], eta2_dd])])
     return qdd, aux
 

@@ -138,12 +138,8 @@ class UUV(_Leaves):
         am = self.added_mass
         check("uuv.added_mass", am, am.shape[-1:] == (3,), "three numbers [X_udot, Z_wdot, M_qdot]")
         _finite("uuv.added_mass", am)
-        check(
-            "uuv.added_mass",
-            am,
-            bool(np.all(am == 0)),
-            "[0, 0, 0] (UUV added mass is not implemented yet)",
-        )
+        check("uuv.added_mass", am, bool(np.all(am >= 0)),
+              "three numbers >= 0 (the mass and inertia of the water carried along)")  # fmt: skip
 
 
 @pytree_dataclass
@@ -176,12 +172,6 @@ class Sub(_Leaves):
         _positive(self, "sub", "inertia", unit=" kg m^2")
         _positive(self, "sub", "radius", "tail_length", "head_length", unit=" m")
         _nonnegative(self, "sub", "crossflow_cd", "axial_cd")
-        check(
-            "sub.added_mass",
-            self.added_mass,
-            not self.added_mass,
-            "false (sub-vehicle added mass is not implemented yet)",
-        )
 
 
 @pytree_dataclass

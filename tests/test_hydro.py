@@ -2,6 +2,7 @@
 
 import json
 import tomllib
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -11,6 +12,8 @@ from conftest import make_params
 
 from sepjax import cli, hydro
 from sepjax.integrate import simulate
+
+DATA = Path(__file__).resolve().parent.parent / "data"
 
 
 def _write(path, alpha_deg, cols, header=None):
@@ -121,7 +124,7 @@ def test_gradients_through_the_table_are_finite_and_match_fd(tmp_path):
     from sepjax.integrate import rollout
 
     path = tmp_path / "cn.csv"
-    path.write_text(open("data/sub_normal_coefficient_synthetic.csv").read())
+    path.write_text(open(DATA / "sub_normal_coefficient_synthetic.csv").read())
     p = make_params("sim.duration=1.2", f'sub.normal_coefficient_table="{path}"')
 
     def pitch_after_exit(k):
@@ -139,7 +142,7 @@ def test_a_relative_table_path_follows_the_config_and_written_configs_find_it(
 ):
     folder = tmp_path / "case"
     folder.mkdir()
-    (folder / "cn.csv").write_text(open("data/sub_normal_coefficient_synthetic.csv").read())
+    (folder / "cn.csv").write_text(open(DATA / "sub_normal_coefficient_synthetic.csv").read())
     (folder / "case.toml").write_text(
         '[sub]\nnormal_coefficient_table = "cn.csv"\n[sim]\nduration = 1.1\n'
     )
