@@ -33,6 +33,10 @@ def timed(fn, *args):
 
 
 def peak_rss_mb():
+    """Peak resident memory [MB]; VmHWM, which a child does not inherit from its parent."""
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return float(line.split()[1]) / 1024
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 

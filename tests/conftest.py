@@ -1,5 +1,14 @@
-import jax
-import pytest
+import os
+import tempfile
+
+# One persistent XLA cache per test session, shared with the subprocesses the
+# tests start (the SIGKILL test, the sharded run, the notebook kernels), so a
+# program compiled once is not compiled again in another process.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="sepjax-xla-"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 

@@ -1,0 +1,1 @@
+"""Peer implementations of the same model for benchmarks/run.py (not used by the package)."""
