@@ -166,7 +166,11 @@ def _sweep_cmd(args) -> int:
 
     from sepjax.io import write_text
 
-    write_text(out / "base.toml", tomli_w.dumps(cfg.values))
+    base = {sec: dict(t) for sec, t in cfg.values.items()}
+    table = base.get("sub", {}).get("normal_coefficient_table")
+    if table is not None:  # resume reads base.toml from DIR: keep the table findable
+        base["sub"]["normal_coefficient_table"] = str((cfg.base_dir / table).resolve())
+    write_text(out / "base.toml", tomli_w.dumps(base))
     table = sweep.run(cfg, points, out, chunk=args.chunk, plots=not args.no_plots)
     bad = sum(r["status"] != "ok" for r in table)
     if bad:
