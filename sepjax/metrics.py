@@ -118,8 +118,8 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
     # Geometric (hard) findings, whatever the contact mode. The wall gap along a
     # side of the body is linear in the tube station, so its minimum over the part
     # inside the tube sits at an end of that part: the tail corner or the head
-    # corner, or the lip where the body crosses it. Gasket stations are checked
-    # too, to name the gasket that bottoms out.
+    # corner, or the lip where the body crosses it. The gasket-station gaps
+    # only name the gasket that bottoms out.
     l_e = params.natural_length
     real = geo.slot_weights(g) > 0.5
     on_l = real & (aux.xi_left > -s.tail_length) & (aux.xi_left < s.head_length)
@@ -128,9 +128,7 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
     gap_r = jnp.where(on_r, l_e - aux.delta_right, jnp.inf)
     body_l, station_l = _body_gap(x_s, y_s, eta2, params, left=True)
     body_r, station_r = _body_gap(x_s, y_s, eta2, params, left=False)
-    clearance = jnp.minimum(
-        jnp.minimum(jnp.min(gap_l), jnp.min(gap_r)), jnp.minimum(body_l, body_r)
-    )
+    clearance = jnp.minimum(body_l, body_r)  # covers the gasket stations too
     lip_dl, lip_dr, lip_xl, lip_xr = geo.compressions(x_s, y_s, eta2, tube.length, params)
     lip_on_l = (lip_xl > -s.tail_length) & (lip_xl < s.head_length)
     lip_on_r = (lip_xr > -s.tail_length) & (lip_xr < s.head_length)

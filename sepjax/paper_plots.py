@@ -52,14 +52,20 @@ def forces(out: Path, res, cases, idx, name):
         inside = st == 2
         axs[0].plot(t[inside], fl[inside] / 1e3, label=_label(cases[i]))
         axs[1].plot(t[inside], fr[inside] / 1e3, label=_label(cases[i]))
-    for ax, side in zip(axs, ("left F_L", "right F_R")):
-        ax.set_title(f"combined {side}")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("force [kN]")
+    _finish_pair(fig, axs, ("combined left F_L", "combined right F_R"), "t [s]", "force [kN]",
+                 out / name)  # fmt: skip
+
+
+def _finish_pair(fig, axs, titles, xlabel, ylabel, path):
+    """Label, grid and save a left/right pair of panels."""
+    for ax, title in zip(axs, titles):
+        ax.set_title(title)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, out / name)
+    _save(fig, path)
 
 
 def motion(out: Path, res, cases, idx, cols, labels, name, scale):
@@ -78,7 +84,7 @@ def motion(out: Path, res, cases, idx, cols, labels, name, scale):
     _save(fig, out / name)
 
 
-def fig12(out: Path, res, params, cases, idx, summaries=None):
+def fig12(out: Path, res, params, cases, idx):
     fig, axs = plt.subplots(1, 2, figsize=(11, 4))
     for i in idx:
         n = int(cases[i][1])
@@ -87,14 +93,9 @@ def fig12(out: Path, res, params, cases, idx, summaries=None):
         for ax, field in zip(axs, ("max_comp_left", "max_comp_right")):
             v = np.asarray(getattr(res.metrics, field)[i])[:n] * 1e3
             ax.plot(x, v, "o-", ms=3, label=_label(cases[i]))
-    for ax, side in zip(axs, ("left", "right")):
-        ax.set_title(f"maximum compression, {side} gaskets")
-        ax.set_xlabel("γ_G = gasket position / L_la")
-        ax.set_ylabel("[mm]")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    _save(fig, out / "fig12_max_compression.png")
+    titles = ("maximum compression, left gaskets", "maximum compression, right gaskets")
+    _finish_pair(fig, axs, titles, "γ_G = gasket position / L_la", "[mm]",
+                 out / "fig12_max_compression.png")  # fmt: skip
 
 
 SUB = ([3, 4, 5, 9, 10, 11], ["x_s [m]", "y_s [mm]", "η2 [deg]", "ẋ_s [m/s]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],

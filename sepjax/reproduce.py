@@ -121,15 +121,16 @@ def check_findings(summaries, res, params) -> list[dict]:
     def fmt(v, unit, idx):
         return ", ".join(f"{v[i]:.4g}" for i in idx) + f" {unit}"
 
-    def left_rises(i):
-        c = np.asarray(summaries[i]["max_compression_left_mm"])
-        b, m, t = regions(c)
-        return t > m > b, (b, m, t)
-
-    def right_middle(i):
-        c = np.asarray(summaries[i]["max_compression_right_mm"])
-        b, m, t = regions(c)
-        return m > b and m > t, (b, m, t)
+    def distribution(side, shape, claim):
+        """A finding on the bottom/middle/top means of one side's maximum compressions."""
+        thirds = [regions(np.asarray(summaries[i][f"max_compression_{side}_mm"])) for i in c1 + c2]
+        return {
+            "where": "§4.2, Fig. 8; §4.3, Fig. 12",
+            "claim": claim,
+            "holds": all(shape(*r) for r in thirds),
+            "numbers": "bottom/middle/top means: "
+            + "; ".join(f"{b:.3g}/{m:.3g}/{t:.3g} mm" for b, m, t in thirds),
+        }
 
     f = []
     f.append(
@@ -181,26 +182,10 @@ def check_findings(summaries, res, params) -> list[dict]:
             "numbers": f"η1 at the end: {fmt(eta1_end, 'deg', c1)} (η10 = {eta10:.3g} deg)",
         }
     )
-    lr = [left_rises(i) for i in c1 + c2]
-    f.append(
-        {
-            "where": "§4.2, Fig. 8; §4.3, Fig. 12",
-            "claim": "left gaskets' maximum compression grows towards the top of the tube",
-            "holds": all(x[0] for x in lr),
-            "numbers": "bottom/middle/top means: "
-            + "; ".join(f"{x[1][0]:.3g}/{x[1][1]:.3g}/{x[1][2]:.3g} mm" for x in lr),
-        }
-    )
-    rm = [right_middle(i) for i in c1 + c2]
-    f.append(
-        {
-            "where": "§4.2, Fig. 8; §4.3, Fig. 12",
-            "claim": "right gaskets' maximum compression peaks in the middle",
-            "holds": all(x[0] for x in rm),
-            "numbers": "bottom/middle/top means: "
-            + "; ".join(f"{x[1][0]:.3g}/{x[1][1]:.3g}/{x[1][2]:.3g} mm" for x in rm),
-        }
-    )
+    f.append(distribution("left", lambda b, m, t: t > m > b,
+                          "left gaskets' maximum compression grows towards the top of the tube"))  # fmt: skip
+    f.append(distribution("right", lambda b, m, t: m > b and m > t,
+                          "right gaskets' maximum compression peaks in the middle"))  # fmt: skip
     rel = np.ptp(pitch[c2]) / np.mean(pitch[c2])
     f.append(
         {
