@@ -36,7 +36,8 @@ SCHEMA: dict[str, dict[str, str]] = {
     },
     "sub": {
         "mass": NUM, "inertia": NUM, "radius": NUM, "tail_length": NUM, "head_length": NUM,
-        "crossflow_cd": NUM, "axial_cd": NUM, "normal_coefficient_table": PATH, "added_mass": BOOL,
+        "crossflow_cd": NUM, "axial_cd": NUM, "nose_lift_slope": NUM, "fin_area": NUM,
+        "fin_lift_slope": NUM, "normal_coefficient_table": PATH, "added_mass": BOOL,
     },
     "tube": {"x": NUM, "y": NUM, "radius": NUM, "length": NUM, "flooded": BOOL},
     "gaskets": {
@@ -254,6 +255,8 @@ def as_run(params, trim=None) -> dict:
             "mass": num(s.mass), "inertia": num(s.inertia), "radius": num(s.radius),
             "tail_length": num(s.tail_length), "head_length": num(s.head_length),
             "crossflow_cd": num(s.crossflow_cd), "axial_cd": num(s.axial_cd),
+            "nose_lift_slope": num(s.nose_lift_slope), "fin_area": num(s.fin_area),
+            "fin_lift_slope": num(s.fin_lift_slope),
             "added_mass": bool(s.added_mass),
             # an absolute path, so the written config finds the table from anywhere
             **({"normal_coefficient_table": s.cn_table.source} if s.cn_table is not None else {}),

@@ -114,13 +114,38 @@ def gauss_legendre(n: int):
     return jnp.asarray(x), jnp.asarray(w)
 
 
+def lift_force(u, w, area, slope):
+    """Potential-flow (lift-like) normal force of a section moving at (u, w) [N] along y_D.
+
+    Allen–Perkins/Jorgensen form ½ ρ V² A (C_Nα/2) sin 2α cos(α/2) with
+    α = atan2(−w, u), written without the angle so that it is smooth at rest:
+    ½ sin 2α = −u w / V², cos(α/2) = √((1 + u/V)/2). Returned without the ρ.
+    """
+    v2 = u * u + w * w
+    safe = v2 > 1e-24
+    v = jnp.sqrt(jnp.where(safe, v2, 1.0))
+    half_cos = jnp.sqrt(jnp.maximum(0.5 * (1.0 + u / v), 0.0) + 1e-30)
+    return jnp.where(safe, -0.5 * area * slope * u * w * half_cos, 0.0)
+
+
 def sub_hydro(v_s_b, omega_s, eta2, xi_e, raw_xi_e, params, smooth: bool):
     """Exposed-length hydrodynamics of the sub-vehicle (§4.6), force in B and moment.
 
     ``v_s_b`` is the absolute centroid velocity in B components, ``omega_s``
-    = η̇1 + η̇2. Cross-flow drag n(ξ) per unit length along y_D is integrated
-    over [ξ_e, l_s2] by Gauss–Legendre; nose drag acts along x_D while any
-    length is exposed.
+    = η̇1 + η̇2. Three normal loads along y_D, each ``sub.*`` coefficient a
+    config key:
+
+    * cross-flow drag n(ξ) = −½ ρ (2 R_s) C_dc w|w| per unit length (Allen–Perkins),
+      integrated over [ξ_e, l_s2] by Gauss–Legendre, or the tabulated c_n(α);
+    * nose lift (slender-body theory, Munk): ``lift_force`` with the base
+      area π R_s² and C_Nα = ``nose_lift_slope`` at the head. With
+      ``sub.added_mass`` the Kirchhoff impulse already carries C_Nα = 2 of
+      it (its Munk couple with the growth of the exposed length, see
+      ``added_mass``), so only the remainder is added here;
+    * fin lift: ``fin_area`` × ``fin_lift_slope`` at the tail, once the tail
+      has left the tube.
+
+    Nose drag acts along x_D while any length is exposed.
     """
     s, rho = params.sub, params.env.rho
     c2, s2 = jnp.cos(eta2), jnp.sin(eta2)
@@ -144,5 +169,16 @@ def sub_hydro(v_s_b, omega_s, eta2, xi_e, raw_xi_e, params, smooth: bool):
     normal = half * jnp.sum(weights * n)
     moment = half * jnp.sum(weights * xi * n)
     exposed = geo.step(s.head_length - raw_xi_e, params.sim.eps_station, smooth)
-    axial = -0.5 * rho * s.axial_cd * jnp.pi * s.radius**2 * u * jnp.abs(u) * exposed
+    area = jnp.pi * s.radius**2
+    w_head = w0 + omega_s * s.head_length
+    nose = rho * lift_force(u, w_head, area, s.nose_lift_slope) * exposed
+    if s.added_mass:
+        # remove the impulse's own nose force, −ρ π R_s² u w at the head
+        nose = nose + rho * area * u * w_head * exposed
+    fin_out = geo.step(-s.tail_length - raw_xi_e, params.sim.eps_station, smooth)
+    w_tail = w0 - omega_s * s.tail_length
+    fin = rho * lift_force(u, w_tail, s.fin_area, s.fin_lift_slope) * fin_out
+    normal = normal + nose + fin
+    moment = moment + s.head_length * nose - s.tail_length * fin
+    axial = -0.5 * rho * s.axial_cd * area * u * jnp.abs(u) * exposed
     return axial * e_x + normal * e_y, moment

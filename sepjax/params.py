@@ -12,6 +12,7 @@ import dataclasses
 import math
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from sepjax._pytree import pytree_dataclass, static
@@ -114,8 +115,8 @@ class UUV(_Leaves):
     cl: tuple = (0.0, 1.9)
     cd: tuple = (0.06975, 0.0, 1.5)
     cm: tuple = (0.0, 1.2)
-    cmq: float = 0.0
-    added_mass: tuple = (0.0, 0.0, 0.0)
+    cmq: float = -0.25
+    added_mass: tuple = (360.0, 6950.0, 20850.0)
 
     def validate(self):
         _positive(self, "uuv", "mass", unit=" kg")
@@ -157,21 +158,25 @@ class Sub(_Leaves):
     head_length: float = 2.6
     crossflow_cd: float = 1.2
     axial_cd: float = 0.3
+    nose_lift_slope: float = 2.0
+    fin_area: float = 0.0
+    fin_lift_slope: float = 3.0
     cn_table: object = None  # hydro.CnTable replacing the cross-flow law, or None
-    added_mass: bool = static(False)
+    added_mass: bool = static(True)
 
     _static_names = ("added_mass",)
 
     @property
     def volume(self):
         """Displaced volume π R_s² (l_s1 + l_s2) [m³]."""
-        return np.pi * self.radius**2 * (self.tail_length + self.head_length)
+        return math.pi * self.radius**2 * (self.tail_length + self.head_length)
 
     def validate(self):
         _positive(self, "sub", "mass", unit=" kg")
         _positive(self, "sub", "inertia", unit=" kg m^2")
         _positive(self, "sub", "radius", "tail_length", "head_length", unit=" m")
-        _nonnegative(self, "sub", "crossflow_cd", "axial_cd")
+        _nonnegative(self, "sub", "crossflow_cd", "axial_cd", "nose_lift_slope", "fin_lift_slope")
+        _nonnegative(self, "sub", "fin_area", unit=" m^2")
 
 
 @pytree_dataclass
@@ -340,6 +345,40 @@ def stiffest_contact(params) -> tuple[float, int]:
     return omega, n
 
 
+DERIVED = ("tube.length", "gaskets.spacing", "uuv.volume")  # in dependency order
+
+
+def _get(params, key):
+    section, name = key.split(".")
+    return getattr(getattr(params, section), name)
+
+
+def derive(params, keys, *, concrete: bool = False) -> dict:
+    """The sections of ``params`` with the derived defaults in ``keys`` recomputed.
+
+    Traceable; returns ``{section: dataclass}`` for ``params.replace(**...)``.
+
+    * tube.length = l_s1 + l_s2 (the nose flush with the exit);
+    * gaskets.spacing = (L_la − 2 x_1)/(⌈n⌉ − 1) (evenly spread);
+    * uuv.volume: the composite neutrally buoyant before launch,
+      (m_u + m_s)/ρ − V_s with a flooded tube, (m_u + m_s)/ρ with a dry one, 0 when ρ = 0.
+    """
+    xp = np if concrete else jnp
+    f = (lambda v: np.asarray(v, np.float64)) if concrete else (lambda v: v)
+    s, t, g, u, rho = params.sub, params.tube, params.gaskets, params.uuv, params.env.rho
+    out = {}
+    if "tube.length" in keys:
+        t = out["tube"] = t.replace(length=f(s.tail_length + s.head_length))
+    if "gaskets.spacing" in keys:
+        spacing = (t.length - 2 * g.first) / (xp.ceil(g.count) - 1)
+        out["gaskets"] = g.replace(spacing=f(spacing))
+    if "uuv.volume" in keys:
+        safe = xp.where(rho == 0, 1.0, rho)
+        wet = s.volume if t.flooded else 0.0
+        out["uuv"] = u.replace(volume=f(xp.where(rho == 0, 0.0, (u.mass + s.mass) / safe - wet)))
+    return out
+
+
 @pytree_dataclass
 class Params:
     """Everything one separation needs. Cross-section checks run here."""
@@ -359,11 +398,9 @@ class Params:
 
     def _derive(self):
         """Fill the derived defaults (None) from the other values (MODEL.md §2)."""
-        s = self.sub
-        if self.tube.length is None:
-            object.__setattr__(
-                self, "tube", dataclasses.replace(self.tube, length=s.tail_length + s.head_length)
-            )
+        missing = [k for k in DERIVED if _get(self, k) is None]
+        if "tube.length" in missing:
+            object.__setattr__(self, "tube", derive(self, ["tube.length"], concrete=True)["tube"])
         g = self.gaskets
         check(
             "gaskets.first",
@@ -371,14 +408,9 @@ class Params:
             bool(np.all(g.first < self.tube.length)),
             f"< tube.length = {_show(self.tube.length)} m (the first gasket sits inside the tube)",
         )
-        if g.spacing is None:
-            spacing = (self.tube.length - 2 * g.first) / (np.ceil(g.count) - 1)
-            object.__setattr__(self, "gaskets", dataclasses.replace(g, spacing=spacing))
-        if self.uuv.volume is None:
-            rho = self.env.rho
-            total = self.uuv.mass + s.mass
-            volume = 0.0 if rho == 0 else total / rho - (s.volume if self.tube.flooded else 0.0)
-            object.__setattr__(self, "uuv", dataclasses.replace(self.uuv, volume=volume))
+        rest = [k for k in missing if k != "tube.length"]
+        for section, value in derive(self, rest, concrete=True).items():
+            object.__setattr__(self, section, value)
 
     def validate(self):
         s, t, g = self.sub, self.tube, self.gaskets

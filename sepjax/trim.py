@@ -39,7 +39,11 @@ def stage1_residual(x, params):
 
 
 @jax.jit
-def _newton(params, tol, max_iter):
+def newton(params, tol=1e-12, max_iter=50):
+    """Newton's method for x = (T, M_δe, α0); traceable and forward-differentiable.
+
+    Returns (x, max |residual|, iterations).
+    """
     jac = jax.jacfwd(stage1_residual)
 
     def cond(state):
@@ -61,7 +65,7 @@ def solve(params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
 
     Raises ``ValueError`` naming the residual when Newton does not converge.
     """
-    x, res, it = _newton(params, tol, max_iter)
+    x, res, it = newton(params, tol, max_iter)
     if not bool(jnp.isfinite(res)) or float(res) > tol:
         raise ValueError(
             f"trim: Newton did not converge in {int(it)} iterations (residual "
@@ -76,3 +80,27 @@ def apply(params):
     """``params`` trimmed, and the Trim."""
     t = solve(params)
     return with_trim(params, jnp.stack([t.thrust, t.elevator_moment, t.alpha])), t
+
+
+def hold(params, *, thrust=None, elevator_moment=None, rounds: int = 2):
+    """Trim ``params`` so that it needs the given T [N] and M_δe [N m] (traceable).
+
+    A held thrust re-solves the zero-lift drag ``uuv.cd[0]``, a held elevator
+    moment the zero-lift pitch moment ``uuv.cm[0]``: at fixed α the moment
+    equation is affine in cm[0] with slope −q∞ S_u l_u, and the thrust
+    equation in cd[0] with slope q∞ S_u cos α, so each round is one exact
+    correction and a new trim (α moves only through cd[0], and not at all at
+    α0 = 0). Returns the trimmed params.
+    """
+    u = params.uuv
+    q_s = 0.5 * params.env.rho * u.speed**2 * u.ref_area
+    for _ in range(rounds if thrust is not None else 1):
+        x, _, _ = newton(params)
+        cd, cm = jnp.asarray(params.uuv.cd), jnp.asarray(params.uuv.cm)
+        if thrust is not None:
+            cd = cd.at[0].add((thrust - x[0]) / (q_s * jnp.cos(x[2])))
+        if elevator_moment is not None:
+            cm = cm.at[0].add((x[1] - elevator_moment) / (q_s * u.ref_length))
+        params = params.replace(uuv=params.uuv.replace(cd=cd, cm=cm))
+    x, _, _ = newton(params)
+    return with_trim(params, x)

@@ -40,6 +40,9 @@ class Reference:
         self.m_s, self.J_s, self.R_s = f(s.mass), f(s.inertia), f(s.radius)
         self.l1, self.l2 = f(s.tail_length), f(s.head_length)
         self.C_dc, self.C_dx = f(s.crossflow_cd), f(s.axial_cd)
+        if s.added_mass or np.any(np.asarray(u.added_mass) != 0):
+            raise ValueError("the reference model has no added mass: switch it off")
+        self.C_Nn, self.S_f, self.C_Lf = f(s.nose_lift_slope), f(s.fin_area), f(s.fin_lift_slope)
         self.r_la = np.array([f(t.x), f(t.y)])
         self.R_la, self.L = f(t.radius), f(t.length)
         self.flooded = bool(t.flooded)
@@ -133,6 +136,24 @@ class Reference:
             M_s += half * np.sum(self.weights * xi * nrm)
             u = v_s @ e
             F_s = F_s - 0.5 * self.rho * self.C_dx * np.pi * self.R_s**2 * u * abs(u) * e
+            # Allen–Perkins potential term at the nose: ½ρV² A (C_Nα/2) sin 2α cos(α/2).
+            for xi_p, area, slope, out in ((self.l2, np.pi * self.R_s**2, self.C_Nn, True),
+                                           (-self.l1, self.S_f, self.C_Lf, (self.L - x_s) / cos2 < -self.l1)):  # fmt: skip
+                w_p = v_s @ n + w_s * xi_p
+                a = np.arctan2(-w_p, u)
+                N = (
+                    0.5
+                    * self.rho
+                    * (u * u + w_p * w_p)
+                    * area
+                    * slope
+                    / 2
+                    * np.sin(2 * a)
+                    * np.cos(a / 2)
+                )
+                if out:
+                    F_s = F_s + N * n
+                    M_s += xi_p * N
         if thrust and tube:
             interaction(self.f * e, r_s - self.l1 * e)
         if tube:

@@ -9,7 +9,14 @@ from reference_model import Reference
 from sepjax import integrate
 from sepjax.dynamics import Switches, momentum, vector_field
 
-FREE = ("env.rho=0", "env.g=0", "uuv.alpha=0", "uuv.thrust=0", "uuv.elevator_moment=0")
+FREE = (
+    "env.rho=0",
+    "env.g=0",
+    "uuv.alpha=0",
+    "uuv.thrust=0",
+    "uuv.elevator_moment=0",
+    "uuv.added_mass=[0, 0, 0]",
+)  # the hull's added mass is in kg, not scaled by rho
 
 
 @pytest.mark.parametrize("mode", ["hard", "smooth"])
@@ -57,8 +64,14 @@ def test_interaction_forces_do_not_change_total_momentum_rate():
     assert abs(float(ang_rate)) < 1e-8 * float(p.launch.force)
 
 
-def test_agrees_with_an_independent_absolute_coordinate_model(hard_params):
-    """Plain numpy, absolute coordinates, DOP853 at rtol 1e-9 vs the JAX RK4 rollout."""
+def test_agrees_with_an_independent_absolute_coordinate_model():
+    """Plain numpy, absolute coordinates, DOP853 at rtol 1e-9 vs the JAX RK4 rollout.
+
+    Added mass off (the reference has none; test_added_mass covers it), fins on
+    so that their lift acts once the tail has left the tube.
+    """
+    hard_params = make_params('sim.contact="hard"', "sim.duration=1.2", "sub.added_mass=false",
+                              "uuv.added_mass=[0, 0, 0]", "sub.fin_area=0.08")  # fmt: skip
     r = integrate.simulate(hard_params)
     assert float(r.metrics.exit_time) < 1.2
     t = np.asarray(r.trajectory.t)

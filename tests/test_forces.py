@@ -52,3 +52,50 @@ def test_cross_flow_drag_on_a_fully_exposed_body_matches_the_closed_form():
     np.testing.assert_allclose(np.asarray(f) @ e_y, expected, rtol=1e-12)
     xi_c = 0.5 * float(p.sub.head_length - p.sub.tail_length)
     np.testing.assert_allclose(m, expected * xi_c, rtol=1e-12)
+
+
+def test_lift_law_is_allen_perkins_potential_term_and_smooth_at_rest():
+    """½ V² A (C_Nα/2) sin 2α cos(α/2), α = atan2(−w, u), for every quadrant of (u, w)."""
+    import jax
+
+    area, slope = 0.19635, 2.0
+    for u, w in [(5.0, -1.0), (5.0, 1.0), (0.3, -2.0), (-1.0, 0.5), (1e-3, 0.0), (2.0, 0.0)]:
+        a = np.arctan2(-w, u)
+        want = 0.5 * (u * u + w * w) * area * slope / 2 * np.sin(2 * a) * np.cos(a / 2)
+        np.testing.assert_allclose(
+            float(fz.lift_force(u, w, area, slope)), want, rtol=1e-12, atol=1e-15
+        )
+    # Small-angle limit: C_N = C_Nα α on the base area (slender-body theory, C_Nα = 2).
+    u, w = 4.0, -4.0 * 0.01
+    np.testing.assert_allclose(float(fz.lift_force(u, w, area, slope)), 0.5 * 16 * area * slope * 0.01,
+                               rtol=2e-4)  # fmt: skip
+    g = jax.grad(lambda v: fz.lift_force(v[0], v[1], area, slope))(jnp.zeros(2))
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_nose_lift_acts_at_the_head_with_the_kirchhoff_share_removed():
+    """sub_hydro's nose term: the whole law without added mass; the law less −ρ π R² u w with it."""
+    rho = 1025.0
+    v_s = jnp.array([-1.0, 5.0])  # B frame: UUV moving forward, sub moving up the tube at η2 = 0
+    out = {}
+    for am in ("false", "true"):
+        loads = []
+        for slope in (0.0, 2.0):
+            p = make_params(f"sub.added_mass={am}", f"sub.nose_lift_slope={slope}", "sub.crossflow_cd=0",
+                            "sub.axial_cd=0")  # fmt: skip
+            f, m = fz.sub_hydro(v_s, 0.0, 0.0, 1.0, 1.0, p, False)
+            loads.append((np.asarray(f), float(m)))
+        out[am] = loads
+    area = np.pi * float(p.sub.radius) ** 2
+    head = float(p.sub.head_length)
+    e_y = np.array([-1.0, 0.0])
+    u, w = 5.0, 1.0  # along e_x = (0, 1) and e_y = (−1, 0)
+    law = float(fz.lift_force(u, w, area, 2.0)) * rho
+    f0, m0 = out["false"][0]
+    f1, m1 = out["false"][1]
+    np.testing.assert_allclose(f0, 0.0, atol=1e-12)
+    np.testing.assert_allclose((f1 - f0) @ e_y, law, rtol=1e-12)
+    np.testing.assert_allclose(m1 - m0, head * law, rtol=1e-12)  # at the head
+    fk, mk = out["true"][1]
+    np.testing.assert_allclose(fk @ e_y, law + rho * area * u * w, rtol=1e-12)
+    np.testing.assert_allclose(mk, head * (law + rho * area * u * w), rtol=1e-12)
