@@ -1,4 +1,4 @@
-"""The ``sepjax`` command: ``simulate``, ``trim``, ``sweep`` and ``reproduce``."""
+"""The ``sepjax`` command: ``simulate``, ``trim``, ``sweep``, ``reproduce``, ``fit-hydro``, ``calibrate``."""
 
 from __future__ import annotations
 
@@ -56,6 +56,19 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
     rp.add_argument("--force", action="store_true", help="write into a non-empty --out")
     rp.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    ca = sub.add_parser(
+        "calibrate",
+        help="fit unstated parameters to target metrics (MODEL.md §12)",
+        description="Bounded least squares through the simulator: a hard-mode screen of the "
+        "free parameters' box, smooth-mode refinement of the best points with forward-mode "
+        "Jacobians, hard-mode verification on the full run. Writes fit.json, calibrated.toml "
+        "and fit.png. The targets file format is in the README and MODEL.md §12.",
+    )
+    ca.add_argument("targets", type=Path, help="TOML file with [calibrate] and [[target]] tables")
+    _common(ca)
+    ca.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
+    ca.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    ca.add_argument("--no-plots", action="store_true", help="skip fit.png")
     return ap
 
 
@@ -210,7 +223,34 @@ def _reproduce_cmd(args) -> int:
     r = reproduce.run(cfg, out, plots=not args.no_plots)
     for f in r["findings"]:
         print(f"  {f['verdict']:>13s}: {f['claim']}")
+    a = r["agreement"]
+    print(f"  Table 3, n = {a['count']}: {a['within_30']} of 6 cells within ±30 % of the paper, "
+          f"{a['within_50']} within ±50 %")  # fmt: skip
     print(f"wrote {out}/ (summary.csv, table3.csv, report.md, figures)")
+    return 0
+
+
+def _calibrate_cmd(args) -> int:
+    from sepjax import calibrate
+
+    spec = calibrate.load(args.targets)
+    cfg = Config.load(args.config, args.overrides)
+    calibrate.case_params(cfg, spec, search=False, contact="hard")  # bad input fails here
+    out = _out_dir(args.out, args.force)
+    result = calibrate.fit(cfg, spec)
+    calibrate.write(out, cfg, spec, result, plots=not args.no_plots)
+    for t in result["targets"]:
+        print(
+            f"  {t['metric']:<26s} {t['set']}: target {t['value']:.4g}, fit {t['hard']:.4g} (hard)"
+        )
+    for c in result["constraints"]:
+        g, t = (" ".join(str(v) for v in side.values()) for side in (c["greater"], c["than"]))
+        print(f"  {g} > {t}: "
+              f"{'holds' if c['holds_hard'] else 'does not hold'}")  # fmt: skip
+    print("  " + ", ".join(f"{k} = {v:.5g}" for k, v in result["params"].items()))
+    if result["active_bounds"]:
+        print(f"  at a bound: {', '.join(result['active_bounds'])}")
+    print(f"wrote {out}/ (fit.json, calibrated.toml, fit.png)")
     return 0
 
 
@@ -225,6 +265,8 @@ def main(argv=None) -> int:
             return _reproduce_cmd(args)
         if args.command == "fit-hydro":
             return _fit_hydro_cmd(args)
+        if args.command == "calibrate":
+            return _calibrate_cmd(args)
         return _simulate_cmd(args)
     except ConfigError as e:
         print(f"sepjax: error: {e}", file=sys.stderr)

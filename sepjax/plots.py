@@ -137,3 +137,30 @@ def cn_table(path: Path, table):
     ax.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, path)
+
+
+def calibration(path: Path, fit: dict):
+    """Each target against its fitted value (hard and smooth), with its ±σ band."""
+    targets = fit["targets"]
+    labels = [
+        f"{t['metric']}\n{', '.join(f'{k}={v:g}' for k, v in t['set'].items())}" for t in targets
+    ]
+    y = np.arange(len(targets))
+    fig, ax = plt.subplots(figsize=(8, 0.5 * len(targets) + 1.8))
+    value = np.array([t["value"] for t in targets])
+    scale = np.where(value != 0, np.abs(value), 1.0)
+    sigma = np.array([t["sigma"] for t in targets]) / scale
+    ax.barh(y, 2 * sigma, left=1 - sigma, color="0.85", label="target ± σ")
+    ax.plot(np.array([t["hard"] for t in targets]) / scale * np.sign(value + (value == 0)), y, "o",
+            label="fit, hard contact")  # fmt: skip
+    ax.plot(np.array([t["smooth"] for t in targets]) / scale * np.sign(value + (value == 0)), y, "x",
+            label="fit, smooth contact")  # fmt: skip
+    ax.axvline(1.0, color="k", lw=0.8)
+    ax.set_yticks(y, labels, fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel("fitted value / target value")
+    ax.set_title(f"calibration: hard-mode cost {fit['cost_hard']:.3g}", fontsize=10)
+    ax.grid(alpha=0.3, axis="x")
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    _save(fig, path)

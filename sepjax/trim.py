@@ -7,10 +7,12 @@ attack α0 [rad] at the given speed U0 and pitch η10.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sepjax.dynamics import Switches, vector_field
 from sepjax.integrate import initial_state
@@ -40,10 +42,17 @@ def stage1_residual(x, params):
 
 @jax.jit
 def newton(params, tol=1e-12, max_iter=50):
-    """Newton's method for x = (T, M_δe, α0); traceable and forward-differentiable.
+    """Newton's method for x = (T, M_δe, α0); traceable.
 
-    Returns (x, max |residual|, iterations).
+    Returns (x, max |residual|, iterations). Its derivative with respect to
+    ``params`` is implicit, dx = −(∂r/∂x)⁻¹ (∂r/∂p) dp at the solution, so
+    forward mode does not differentiate through the iterations.
     """
+    return _newton(params, tol, max_iter)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1, 2))
+def _newton(params, tol, max_iter):
     jac = jax.jacfwd(stage1_residual)
 
     def cond(state):
@@ -58,6 +67,16 @@ def newton(params, tol=1e-12, max_iter=50):
     x0 = jnp.zeros(3)
     x, r, i = jax.lax.while_loop(cond, body, (x0, stage1_residual(x0, params), 0))
     return x, jnp.max(jnp.abs(r)), i
+
+
+@_newton.defjvp
+def _newton_jvp(tol, max_iter, primals, tangents):
+    (params,), (d_params,) = primals, tangents
+    x, res, it = _newton(params, tol, max_iter)
+    j_x = jax.jacfwd(stage1_residual)(x, params)
+    _, d_r = jax.jvp(lambda p: stage1_residual(x, p), (params,), (d_params,))
+    d_x = -jnp.linalg.solve(j_x, d_r)
+    return (x, res, it), (d_x, jnp.zeros_like(res), np.zeros(np.shape(it), jax.dtypes.float0))
 
 
 def solve(params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
@@ -80,27 +99,3 @@ def apply(params):
     """``params`` trimmed, and the Trim."""
     t = solve(params)
     return with_trim(params, jnp.stack([t.thrust, t.elevator_moment, t.alpha])), t
-
-
-def hold(params, *, thrust=None, elevator_moment=None, rounds: int = 2):
-    """Trim ``params`` so that it needs the given T [N] and M_δe [N m] (traceable).
-
-    A held thrust re-solves the zero-lift drag ``uuv.cd[0]``, a held elevator
-    moment the zero-lift pitch moment ``uuv.cm[0]``: at fixed α the moment
-    equation is affine in cm[0] with slope −q∞ S_u l_u, and the thrust
-    equation in cd[0] with slope q∞ S_u cos α, so each round is one exact
-    correction and a new trim (α moves only through cd[0], and not at all at
-    α0 = 0). Returns the trimmed params.
-    """
-    u = params.uuv
-    q_s = 0.5 * params.env.rho * u.speed**2 * u.ref_area
-    for _ in range(rounds if thrust is not None else 1):
-        x, _, _ = newton(params)
-        cd, cm = jnp.asarray(params.uuv.cd), jnp.asarray(params.uuv.cm)
-        if thrust is not None:
-            cd = cd.at[0].add((thrust - x[0]) / (q_s * jnp.cos(x[2])))
-        if elevator_moment is not None:
-            cm = cm.at[0].add((x[1] - elevator_moment) / (q_s * u.ref_length))
-        params = params.replace(uuv=params.uuv.replace(cd=cd, cm=cm))
-    x, _, _ = newton(params)
-    return with_trim(params, x)
