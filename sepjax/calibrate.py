@@ -36,7 +36,7 @@ import numpy as np
 
 from sepjax import metrics as mx
 from sepjax import trim as trim_mod
-from sepjax.config import DEGREES, LIST, NUM, SCHEMA, Config, ConfigError, as_run
+from sepjax.config import DEGREES, LIST, NUM, SCHEMA, TRIM_KEYS, Config, ConfigError, as_run
 from sepjax.integrate import rollout
 from sepjax.params import DERIVED, derive
 
@@ -626,16 +626,25 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
 
 
 def calibrated_values(cfg: Config, spec: Spec, fitted) -> dict:
-    """The config's own keys with the fitted, tied and held ones replaced (trim stays "trim")."""
+    """The full config as run, with the fitted, tied and held keys from ``fitted``.
+
+    Every key is written except the derived defaults the config leaves to be
+    derived and a solved trim (kept "trim"), so that sweeps over the
+    calibrated config derive and trim again per point.
+    """
+    base, _ = cfg.params()
+    tree = as_run(base)
     run = as_run(fitted)
-    tree = {s: dict(t) for s, t in cfg.values.items()}
     keys = [f.parts[:2] for f in spec.free] + [tuple(k.split(".")) for k in spec.tie]
     keys += [Free(h[1], 0, 1).parts[:2] for h in spec.hold.values()]
     for section, name in keys:
-        tree.setdefault(section, {})[name] = run[section][name]
-    table = tree.get("sub", {}).get("normal_coefficient_table")
-    if table is not None:
-        tree["sub"]["normal_coefficient_table"] = str((cfg.base_dir / table).resolve())
+        tree[section][name] = run[section][name]
+    for key in DERIVED:
+        section, name = key.split(".")
+        if cfg.get(section, name) is None:
+            del tree[section][name]
+    if cfg.needs_trim:
+        tree["uuv"].update({k: "trim" for k in TRIM_KEYS})
     tree.pop("sepjax", None)
     return tree
 

@@ -115,17 +115,13 @@ def gauss_legendre(n: int):
 
 
 def lift_force(u, w, area, slope):
-    """Potential-flow (lift-like) normal force of a section moving at (u, w) [N] along y_D.
+    """Potential-flow (lift-like) normal force of a section moving at (u, w), along y_D.
 
-    Allen–Perkins/Jorgensen form ½ ρ V² A (C_Nα/2) sin 2α cos(α/2) with
-    α = atan2(−w, u), written without the angle so that it is smooth at rest:
-    ½ sin 2α = −u w / V², cos(α/2) = √((1 + u/V)/2). Returned without the ρ.
+    Slender-body theory, ½ ρ V² A C_Nα · ½ sin 2α with α = atan2(−w, u), is
+    −½ ρ A C_Nα u w: written without the angle, so it is smooth at rest.
+    Returned without the ρ [m²·(m/s)² per unit ρ].
     """
-    v2 = u * u + w * w
-    safe = v2 > 1e-24
-    v = jnp.sqrt(jnp.where(safe, v2, 1.0))
-    half_cos = jnp.sqrt(jnp.maximum(0.5 * (1.0 + u / v), 0.0) + 1e-30)
-    return jnp.where(safe, -0.5 * area * slope * u * w * half_cos, 0.0)
+    return -0.5 * area * slope * u * w
 
 
 def sub_hydro(v_s_b, omega_s, eta2, xi_e, raw_xi_e, params, smooth: bool):
@@ -141,7 +137,7 @@ def sub_hydro(v_s_b, omega_s, eta2, xi_e, raw_xi_e, params, smooth: bool):
       area π R_s² and C_Nα = ``nose_lift_slope`` at the head. With
       ``sub.added_mass`` the Kirchhoff impulse already carries C_Nα = 2 of
       it (its Munk couple with the growth of the exposed length, see
-      ``added_mass``), so only the remainder is added here;
+      ``added_mass``), so only the remainder, (C_Nα − 2)/C_Nα of it, is added;
     * fin lift: ``fin_area`` × ``fin_lift_slope`` at the tail, once the tail
       has left the tube.
 
@@ -171,10 +167,8 @@ def sub_hydro(v_s_b, omega_s, eta2, xi_e, raw_xi_e, params, smooth: bool):
     exposed = geo.step(s.head_length - raw_xi_e, params.sim.eps_station, smooth)
     area = jnp.pi * s.radius**2
     w_head = w0 + omega_s * s.head_length
-    nose = rho * lift_force(u, w_head, area, s.nose_lift_slope) * exposed
-    if s.added_mass:
-        # remove the impulse's own nose force, −ρ π R_s² u w at the head
-        nose = nose + rho * area * u * w_head * exposed
+    slope = s.nose_lift_slope - (2.0 if s.added_mass else 0.0)  # less the impulse's share
+    nose = rho * lift_force(u, w_head, area, slope) * exposed
     fin_out = geo.step(-s.tail_length - raw_xi_e, params.sim.eps_station, smooth)
     w_tail = w0 - omega_s * s.tail_length
     fin = rho * lift_force(u, w_tail, s.fin_area, s.fin_lift_slope) * fin_out

@@ -136,7 +136,7 @@ class Reference:
             M_s += half * np.sum(self.weights * xi * nrm)
             u = v_s @ e
             F_s = F_s - 0.5 * self.rho * self.C_dx * np.pi * self.R_s**2 * u * abs(u) * e
-            # Allen–Perkins potential term at the nose: ½ρV² A (C_Nα/2) sin 2α cos(α/2).
+            # Slender-body potential term at the nose: ½ρV² A C_Nα · ½ sin 2α.
             for xi_p, area, slope, out in ((self.l2, np.pi * self.R_s**2, self.C_Nn, True),
                                            (-self.l1, self.S_f, self.C_Lf, (self.L - x_s) / cos2 < -self.l1)):  # fmt: skip
                 w_p = v_s @ n + w_s * xi_p

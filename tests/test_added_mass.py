@@ -26,15 +26,16 @@ def test_uuv_under_a_constant_force_accelerates_at_f_over_m_plus_ma():
 
 def test_sub_under_a_lateral_force_through_its_added_mass_centre_accelerates_at_f_over_m_plus_ma():
     p = make_params(*AM)
-    xi_e = jnp.array(0.4)  # 2.2 m exposed
+    xi_e = jnp.array(0.4)  # l_s2 − 0.4 m exposed
     l0, l1, _ = am.lambdas(xi_e, p)
-    m_a = 1025.0 * np.pi * 0.25**2 * float(l0)
+    area = np.pi * float(p.sub.radius) ** 2
+    m_a = 1025.0 * area * float(l0)
     eta2 = jnp.array(0.03)
     e_x, e_y = am.sub_axes(eta2)
     f = 500.0
     # The moment that makes the force act where the body plus its added mass
     # do not rotate: then the lateral equation is (m + m_a) a = F alone.
-    moment = f * float(l1) * 1025.0 * np.pi * 0.25**2 / (1195.0 + m_a)
+    moment = f * float(l1) * 1025.0 * area / (1195.0 + m_a)
     a, w_dot = am.sub_solve(f * e_y + 80.0 * e_x, moment, jnp.zeros(2), 0.0, eta2, xi_e, 0.0, p)
     assert float(jnp.dot(a, e_y)) == pytest.approx(f / (1195.0 + m_a), rel=1e-12)
     assert float(jnp.dot(a, e_x)) == pytest.approx(80.0 / 1195.0, rel=1e-12)  # no axial added mass
@@ -42,17 +43,21 @@ def test_sub_under_a_lateral_force_through_its_added_mass_centre_accelerates_at_
 
 
 def _free(*extra):
-    """ρ > 0; gravity, buoyancy, drag, lift, engine, elevator off; added mass on."""
+    """ρ > 0; gravity, buoyancy, drag, lift, engine, elevator off; added mass on.
+
+    A nose-lift slope of 2 is exactly what the impulse carries, so nothing external remains.
+    """
     return make_params(*AM, "env.g=0", "uuv.cl=[0.0]", "uuv.cd=[0.0]", "uuv.cm=[0.0]",
+                       "uuv.cmq=0", "sub.nose_lift_slope=2",
                        "uuv.alpha=0", "uuv.thrust=0", "uuv.elevator_moment=0",
                        "sub.crossflow_cd=0", "sub.axial_cd=0", "sim.duration=1.3",
                        "sim.save_every=1", *extra)  # fmt: skip
 
 
-def _drift(contact, dt):
+def _drift(contact, dt, *extra):
     """Largest change after release of the bodies' plus the fluid's linear and angular
     momentum, and the largest fluid impulse, over every step."""
-    p = _free(f'sim.contact="{contact}"', f"sim.dt={dt}")
+    p = _free(f'sim.contact="{contact}"', f"sim.dt={dt}", *extra)
     r = integrate.simulate(p)
     assert np.isfinite(r.metrics.exit_time)  # it leaves the tube: the exposed length grows
     smooth = contact == "smooth"
@@ -83,9 +88,15 @@ def test_bodies_plus_fluid_impulse_conserve_momentum_to_rk4_order():
 
 
 def test_hard_mode_momentum_drift_falls_with_the_step():
-    """Hard mode: ξ_e's clamp has a kink when the tail exits, so RK4 drops to low order there."""
-    lin1, _, fluid = _drift("hard", 1e-4)
-    lin2, _, _ = _drift("hard", 5e-5)
+    """Hard mode: ξ_e's clamp has a kink when the tail exits, so RK4 drops to low order there.
+
+    On a tube whose length minus l_s1 rounds just below l_s2 (3.4866 − 0.8866), so that the
+    nose's exposure at the release is not a second kink: where it rounds onto l_s2 (the
+    calibrated 2.8266 − 0.8866) the drift still falls, by 1.76 × per halved step.
+    """
+    geometry = ("sub.radius=0.25", "tube.radius=0.27", "sub.head_length=2.6")
+    lin1, _, fluid = _drift("hard", 1e-4, *geometry)
+    lin2, _, _ = _drift("hard", 5e-5, *geometry)
     assert lin2 < lin1 / 2 and lin1 < 1e-4 * fluid
 
 

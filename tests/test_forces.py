@@ -48,27 +48,23 @@ def test_cross_flow_drag_on_a_fully_exposed_body_matches_the_closed_form():
     e_y = np.array([-1.0, 0.0])  # y_D in B at η2 = 0
     f, m = fz.sub_hydro(jnp.asarray(w0 * e_y), 0.0, 0.0, -p.sub.tail_length, -5.0, p, False)
     length = float(p.sub.tail_length + p.sub.head_length)
-    expected = -1025 * 0.25 * 1.2 * w0 * abs(w0) * length
+    expected = -1025 * float(p.sub.radius) * float(p.sub.crossflow_cd) * w0 * abs(w0) * length
     np.testing.assert_allclose(np.asarray(f) @ e_y, expected, rtol=1e-12)
     xi_c = 0.5 * float(p.sub.head_length - p.sub.tail_length)
     np.testing.assert_allclose(m, expected * xi_c, rtol=1e-12)
 
 
-def test_lift_law_is_allen_perkins_potential_term_and_smooth_at_rest():
-    """½ V² A (C_Nα/2) sin 2α cos(α/2), α = atan2(−w, u), for every quadrant of (u, w)."""
+def test_lift_law_is_the_slender_body_potential_term_and_smooth_at_rest():
+    """½ V² A C_Nα · ½ sin 2α, α = atan2(−w, u), for every quadrant of (u, w)."""
     import jax
 
     area, slope = 0.19635, 2.0
     for u, w in [(5.0, -1.0), (5.0, 1.0), (0.3, -2.0), (-1.0, 0.5), (1e-3, 0.0), (2.0, 0.0)]:
         a = np.arctan2(-w, u)
-        want = 0.5 * (u * u + w * w) * area * slope / 2 * np.sin(2 * a) * np.cos(a / 2)
+        want = 0.5 * (u * u + w * w) * area * slope * 0.5 * np.sin(2 * a)
         np.testing.assert_allclose(
             float(fz.lift_force(u, w, area, slope)), want, rtol=1e-12, atol=1e-15
         )
-    # Small-angle limit: C_N = C_Nα α on the base area (slender-body theory, C_Nα = 2).
-    u, w = 4.0, -4.0 * 0.01
-    np.testing.assert_allclose(float(fz.lift_force(u, w, area, slope)), 0.5 * 16 * area * slope * 0.01,
-                               rtol=2e-4)  # fmt: skip
     g = jax.grad(lambda v: fz.lift_force(v[0], v[1], area, slope))(jnp.zeros(2))
     assert np.all(np.isfinite(np.asarray(g)))
 
@@ -90,12 +86,17 @@ def test_nose_lift_acts_at_the_head_with_the_kirchhoff_share_removed():
     head = float(p.sub.head_length)
     e_y = np.array([-1.0, 0.0])
     u, w = 5.0, 1.0  # along e_x = (0, 1) and e_y = (−1, 0)
-    law = float(fz.lift_force(u, w, area, 2.0)) * rho
+    law = float(fz.lift_force(u, w, area, 2.0)) * rho  # −ρ π R² u w: the impulse's own share
     f0, m0 = out["false"][0]
     f1, m1 = out["false"][1]
     np.testing.assert_allclose(f0, 0.0, atol=1e-12)
     np.testing.assert_allclose((f1 - f0) @ e_y, law, rtol=1e-12)
     np.testing.assert_allclose(m1 - m0, head * law, rtol=1e-12)  # at the head
+    # With added mass the impulse carries C_Nα = 2: nothing is added at 2, the rest otherwise.
     fk, mk = out["true"][1]
-    np.testing.assert_allclose(fk @ e_y, law + rho * area * u * w, rtol=1e-12)
-    np.testing.assert_allclose(mk, head * (law + rho * area * u * w), rtol=1e-12)
+    np.testing.assert_allclose(fk, 0.0, atol=1e-12)
+    assert float(mk) == 0.0
+    p = make_params("sub.nose_lift_slope=3", "sub.crossflow_cd=0", "sub.axial_cd=0")
+    f3, m3 = fz.sub_hydro(v_s, 0.0, 0.0, 1.0, 1.0, p, False)
+    np.testing.assert_allclose(np.asarray(f3) @ e_y, 0.5 * law, rtol=1e-12)
+    np.testing.assert_allclose(float(m3), head * 0.5 * law, rtol=1e-12)

@@ -30,7 +30,9 @@ def test_rk4_fourth_order_on_a_window_without_switching():
     params = make_params('sim.contact="hard"', "sim.duration=0.6")
     tr = integrate.simulate(params).trajectory
     i = int(np.argmax(np.asarray(tr.stage) == 2))
-    y0 = tr.y[i]  # the state at the lock release
+    # 2 ms after the lock release: the nose, flush with the exit before, is then out,
+    # so its exposure (a switch in hard mode) lies before the window.
+    y0 = tr.y[i + 2]
     t_span, dts = 0.005, [5e-4, 2.5e-4, 1.25e-4]
     ref, aux = _window(params, y0, dts[-1] / 16, t_span)
     # The window must not switch: every slot keeps its side of each step.
@@ -64,7 +66,7 @@ def test_new_values_of_the_same_shapes_do_not_recompile():
     integrate.simulate(base)
     before = integrate._simulate_jit._cache_size()
     for k in (2.5e5, 1e6):
-        g = base.gaskets.replace(stiffness=k, count=12.0, spacing=0.25)
+        g = base.gaskets.replace(stiffness=k, count=12.0, spacing=0.2)
         integrate.simulate(base.replace(gaskets=g, env=base.env.replace(rho=1000.0)))
     assert integrate._simulate_jit._cache_size() == before
 

@@ -25,7 +25,8 @@ def _brute_gap(x_s, y_s, eta2, params, left):
 @pytest.mark.parametrize("x_s, y_s, eta2", [(2.0, 0.004, 0.01), (3.0, -0.01, -0.03),
                                             (4.5, 0.0, 0.05), (1.0, 0.012, -0.002)])  # fmt: skip
 def test_body_gap_is_the_minimum_over_the_whole_body_inside_the_tube(x_s, y_s, eta2):
-    params = make_params()
+    # the geometry these stations were chosen for: a 3.49 m tube, 20 mm clearance
+    params = make_params("sub.radius=0.25", "tube.radius=0.27", "sub.head_length=2.6")
     for left in (True, False):
         gap, station = mx._body_gap(
             jnp.array(x_s), jnp.array(y_s), jnp.array(eta2), params, left=left

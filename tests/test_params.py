@@ -52,7 +52,7 @@ def test_a_step_past_the_rk4_bound_is_refused_with_the_bound():
     with pytest.raises(ConfigError) as e:
         Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=0.01", "sim.save_every=1"]).params()
     msg = str(e.value)
-    assert msg.startswith("sim.dt = 0.01: must be <= 0.00147 s for RK4 to stay stable")
+    assert msg.startswith("sim.dt = 0.01: must be <= 0.00171 s for RK4 to stay stable")
     assert "all 20 gaskets" in msg and "\n" not in msg
 
 
