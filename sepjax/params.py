@@ -107,16 +107,16 @@ class UUV(_Leaves):
     volume: float | None = None  # derived: neutral composite (MODEL.md §2)
     ref_area: float = 1.131
     ref_length: float = 6.0
-    speed: float = 1.0
+    speed: float = 1.238255
     pitch: float = math.radians(10.0)
     alpha: float = 0.0
     thrust: float = 40.42
     elevator_moment: float = 4470.44
     cl: tuple = (0.0, 1.9)
-    cd: tuple = (0.06975, 0.0, 1.5)
+    cd: tuple = (0.04547989, 0.0, 1.5)
     cm: tuple = (0.0, 1.2)
-    cmq: float = -0.25
-    added_mass: tuple = (360.0, 6950.0, 20850.0)
+    cmq: float = -0.1
+    added_mass: tuple = (360.0, 3500.0, 22900.0)
 
     def validate(self):
         _positive(self, "uuv", "mass", unit=" kg")
@@ -153,12 +153,12 @@ class Sub(_Leaves):
 
     mass: float = 1195.0
     inertia: float = 2050.0
-    radius: float = 0.25
+    radius: float = 0.304642
     tail_length: float = 0.8866
-    head_length: float = 2.6
+    head_length: float = 1.94
     crossflow_cd: float = 1.2
     axial_cd: float = 0.3
-    nose_lift_slope: float = 2.0
+    nose_lift_slope: float = 2.4
     fin_area: float = 0.0
     fin_lift_slope: float = 3.0
     cn_table: object = None  # hydro.CnTable replacing the cross-flow law, or None
@@ -183,9 +183,9 @@ class Sub(_Leaves):
 class Tube(_Leaves):
     """The launch tube: bottom centre at (x, y) in the UUV frame B [m]."""
 
-    x: float = 0.79133
+    x: float = 1.1652655
     y: float = -0.5
-    radius: float = 0.27
+    radius: float = 0.324642
     length: float | None = None  # derived: l_s1 + l_s2
     flooded: bool = static(True)
 

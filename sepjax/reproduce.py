@@ -39,6 +39,19 @@ def regions(values: np.ndarray) -> tuple[float, float, float]:
     )
 
 
+def table3_agreement(t3, count: int = 20) -> dict:
+    """How many of the six Table 3 cells of ``count`` gaskets lie within ±30 % and ±50 %."""
+    ratios = {}
+    for r in t3:
+        if r["count"] == count:
+            paper = PAPER_TABLE3[r["side"]][count]
+            for region, want in zip(("bottom", "middle", "top"), paper):
+                ratios[f"{r['side']}.{region}"] = r[f"{region}_mm"] / want - 1.0
+    return {"count": count, "relative_error": ratios,
+            "within_30": sum(abs(v) <= 0.3 for v in ratios.values()),
+            "within_50": sum(abs(v) <= 0.5 for v in ratios.values())}  # fmt: skip
+
+
 def run(cfg: Config, out: Path, *, progress=True, plots=True) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     points = [{"gaskets.count": n, "gaskets.stiffness": k} for _, n, k in CASES]
@@ -53,8 +66,9 @@ def run(cfg: Config, out: Path, *, progress=True, plots=True) -> dict:
 
         paper_plots.write_all(out, res, params, CASES)
     findings = check_findings(summaries, res, params)
-    write_text(out / "report.md", _report(t3, findings, summaries, res))
-    return {"summaries": summaries, "table3": t3, "findings": findings}
+    agreement = table3_agreement(t3)
+    write_text(out / "report.md", _report(t3, findings, summaries, res, agreement))
+    return {"summaries": summaries, "table3": t3, "findings": findings, "agreement": agreement}
 
 
 def _summary_csv(out, summaries, res):
@@ -216,7 +230,7 @@ def check_findings(summaries, res, params) -> list[dict]:
     return f
 
 
-def _report(t3, findings, summaries, res) -> str:
+def _report(t3, findings, summaries, res, agreement) -> str:
     lines = ["# Reproduction of Chen et al. (2025), §4.2 and §4.3", "",
              "Six hard-mode runs (the paper's switch functions) through the batch API. "
              "Paper values from its Table 3; its row n3 = 30 is n = 40 (MODEL.md §11).", ""]  # fmt: skip
@@ -233,6 +247,9 @@ def _report(t3, findings, summaries, res) -> str:
         p = PAPER_TABLE3[r["side"]][r["count"]]
         lines.append(f"| {r['side']} | {r['count']} | {r['stiffness']:.3g} | {r['bottom_mm']:.3g} / {p[0]} | "
                      f"{r['middle_mm']:.3g} / {p[1]} | {r['top_mm']:.3g} / {p[2]} |")  # fmt: skip
+    errs = ", ".join(f"{k} {v:+.0%}" for k, v in agreement["relative_error"].items())
+    lines += ["", f"n = {agreement['count']}: {agreement['within_30']} of 6 cells within ±30 % of the "
+              f"paper, {agreement['within_50']} within ±50 % ({errs}).", ""]  # fmt: skip
     lines += ["", "## The paper's findings, checked", "",
               "| where | finding | here | numbers |", "|---|---|---|---|"]  # fmt: skip
     for x in findings:
