@@ -141,16 +141,8 @@ class Reference:
                                            (-self.l1, self.S_f, self.C_Lf, (self.L - x_s) / cos2 < -self.l1)):  # fmt: skip
                 w_p = v_s @ n + w_s * xi_p
                 a = np.arctan2(-w_p, u)
-                N = (
-                    0.5
-                    * self.rho
-                    * (u * u + w_p * w_p)
-                    * area
-                    * slope
-                    / 2
-                    * np.sin(2 * a)
-                    * np.cos(a / 2)
-                )
+                q = 0.5 * self.rho * (u * u + w_p * w_p)
+                N = q * area * slope * 0.5 * np.sin(2 * a)
                 if out:
                     F_s = F_s + N * n
                     M_s += xi_p * N

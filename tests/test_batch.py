@@ -31,10 +31,11 @@ def test_a_batch_equals_a_loop_of_single_runs(family):
 
 
 def test_a_broken_sample_is_flagged_and_the_others_are_intact(family):
-    # 5e9 N/m is past the RK4 bound at this step, so it must skip validation (as
-    # inside jit); the rollout then blows up.
+    # A NaN stiffness skips validation (as inside jit) and poisons that rollout alone.
+    # (5e9 N/m, far past the RK4 bound, used to blow up too; on the calibrated
+    # geometry the first stiff contact throws the body clear and it stays finite.)
     def stiff(path, x):
-        return 5e9 if [k.name for k in path[-2:]] == ["gaskets", "stiffness"] else x
+        return np.nan if [k.name for k in path[-2:]] == ["gaskets", "stiffness"] else x
 
     broken = jax.tree_util.tree_map_with_path(stiff, family[1])
     res = batch.evaluate(batch.stack([family[0], broken, family[2]]), chunk=3)

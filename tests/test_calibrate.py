@@ -13,7 +13,7 @@ from sepjax.integrate import simulate
 from sepjax.metrics import summary
 from sepjax.reproduce import regions
 
-TRUE = {"sub.crossflow_cd": 0.9, "uuv.cmq": -0.5}
+TRUE = {"sub.nose_lift_slope": 3.0, "uuv.cmq": -0.5}
 
 
 def _targets(tmp_path):
@@ -24,10 +24,10 @@ def _targets(tmp_path):
                         *(f"{key}={v}" for key, v in TRUE.items()))  # fmt: skip
         s = summary(simulate(p).metrics, p)
         vals[k] = (s["pitch_sub_deg"], s["peak_load_N"],
-                   regions(np.asarray(s["max_compression_left_mm"]))[2])  # fmt: skip
+                   regions(np.asarray(s["max_compression_left_mm"]))[2], s["pitch_uuv_deg"])  # fmt: skip
     text = f"""
 [calibrate]
-free = {{ "sub.crossflow_cd" = [0.5, 1.5], "uuv.cmq" = [-1.0, -0.1] }}
+free = {{ "sub.nose_lift_slope" = [2.0, 4.0], "uuv.cmq" = [-1.0, -0.1] }}
 screen = 4
 starts = 1
 max_iterations = 12
@@ -41,6 +41,11 @@ set = {{ "gaskets.stiffness" = 2.5e5 }}
 metric = "table3.left.top_mm"
 value = {vals[2.5e5][2]!r}
 sigma = {0.01 * vals[2.5e5][2]!r}
+[[target]]
+set = {{ "gaskets.stiffness" = 2.5e5 }}
+metric = "pitch_uuv_deg"
+value = {vals[2.5e5][3]!r}
+sigma = {0.01 * vals[2.5e5][3]!r}
 [[target]]
 set = {{ "gaskets.stiffness" = 1e6 }}
 metric = "peak_load_N"
@@ -81,7 +86,7 @@ def test_recovers_two_parameters_from_targets_it_generated(tmp_path):
 
 
 def test_hold_keeps_table2_trim_while_other_keys_move_it():
-    p = make_params("uuv.speed=1.2", "tube.x=0.3")
+    p = make_params("uuv.speed=1.0", "tube.x=0.3")
     t0 = trim.solve(p)
     assert abs(float(t0.thrust) - 40.42) > 5 and abs(float(t0.elevator_moment) - 4470.44) > 500
     hold = {"thrust": (40.42, "uuv.cd[0]", 0.0, 1.0),

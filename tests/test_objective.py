@@ -39,7 +39,11 @@ def test_baseline_scores_one_in_both_modes(short_params):
         assert float(t.penalty) == 0.0
 
 
-DESIGNS = [(5e5, 20.0, 0.17297894736842112), (1.2e6, 12.4, 0.25), (2e5, 31.7, 0.09)]
+DESIGNS = [
+    (5e5, 20.0, (2.8266 - 0.2) / 19),
+    (1.2e6, 12.4, 0.2),
+    (2e5, 31.7, 0.08),
+]  # in a 2.8266 m tube
 
 
 @pytest.mark.parametrize("design", DESIGNS)

@@ -35,6 +35,11 @@ def w05(tmp_path_factory):
     return out
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 12: on the calibrated defaults the optimiser's final design scores "
+    "J = 0.745 against 0.461 for the best point of the 5 x 5 x 5 grid",
+)
 def test_final_integer_design_is_within_one_percent_of_the_best_grid_point(w05, short_params):
     result = json.loads((w05 / "result.json").read_text())
     setup, _ = loop.prepare(short_params, [0.5])

@@ -57,13 +57,19 @@ def test_a_step_past_the_rk4_bound_is_refused_with_the_bound():
 
 
 def test_the_rk4_bound_separates_stable_from_unstable_steps():
-    """Below the bound the stiff layout stays finite; at twice it, it blows up."""
+    """Below the bound the stiff layout stays finite; at twice it, it blows up.
+
+    On the 3.49 m tube of the paper-sized sub-vehicle (R_s 0.25 m, l_s2 2.6 m): on the
+    calibrated 2.83 m tube full engagement is shorter-lived and 2 × the bound stays finite,
+    the bound being conservative there by more.
+    """
     from sepjax.config import Config
     from sepjax.integrate import simulate
     from sepjax.params import RK4_LIMIT, stiffest_contact
 
     p, _ = Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=5e-4", "sim.save_every=1",
-                              'sim.contact="hard"', "sim.duration=1.0"]).params()  # fmt: skip
+                              'sim.contact="hard"', "sim.duration=1.0", "sub.radius=0.25",
+                              "tube.radius=0.27", "sub.head_length=2.6"]).params()  # fmt: skip
     omega, _ = stiffest_contact(p)
     bound = RK4_LIMIT / omega
     assert bool(simulate(_with_dt(p, 0.95 * bound)).ok)
