@@ -27,7 +27,6 @@ import math
 import re
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import jax
@@ -36,7 +35,17 @@ import numpy as np
 
 from sepjax import metrics as mx
 from sepjax import trim as trim_mod
-from sepjax.config import DEGREES, LIST, NUM, SCHEMA, TRIM_KEYS, Config, ConfigError, as_run
+from sepjax.config import (
+    DEGREES,
+    LIST,
+    NUM,
+    SCHEMA,
+    TRIM_KEYS,
+    Config,
+    ConfigError,
+    as_run,
+    read_toml,
+)
 from sepjax.integrate import rollout
 from sepjax.params import DERIVED, derive
 
@@ -296,14 +305,7 @@ def parse(tree: dict, source="targets") -> Spec:
 
 
 def load(path) -> Spec:
-    path = Path(path)
-    try:
-        tree = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such targets file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{path}: not valid TOML ({e})") from None
-    return parse(tree, str(path))
+    return parse(read_toml(path, "targets file"), str(path))
 
 
 # --- the model: free values -> metrics of every case ---------------------------------------

@@ -136,6 +136,16 @@ def parse_override(text: str) -> tuple[str, str, object]:
     return section, key, value
 
 
+def read_toml(path: Path, what: str) -> dict:
+    """The TOML tree of ``path``; ConfigError (one line) if it is missing or not TOML."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such {what}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{path}: not valid TOML ({e})") from None
+
+
 class Config:
     """A validated configuration: the keys given, and where relative paths start."""
 
@@ -150,12 +160,7 @@ class Config:
         base = Path(".")
         if path is not None:
             path = Path(path)
-            try:
-                tree = tomllib.loads(path.read_text())
-            except FileNotFoundError:
-                raise ConfigError(f"{path}: no such config file") from None
-            except tomllib.TOMLDecodeError as e:
-                raise ConfigError(f"{path}: not valid TOML ({e})") from None
+            tree = read_toml(path, "config file")
             base = path.parent
         for text in overrides:
             section, key, value = parse_override(text)
