@@ -48,6 +48,7 @@ from sepjax.config import (
 )
 from sepjax.integrate import rollout
 from sepjax.params import DERIVED, derive
+from sepjax.reproduce import REGIONS, region_slices
 
 SCALARS = {
     "pitch_sub_deg": lambda m: jnp.degrees(m.pitch_sub),
@@ -61,7 +62,6 @@ SCALARS = {
 }
 TRIM_METRICS = {"thrust": "trim_thrust_N", "elevator_moment": "trim_elevator_moment_Nm"}
 HOLD_SIGMA = 0.005  # a held trim output's residual scale, relative to its value
-REGIONS = ("bottom", "middle", "top")
 TABLE3 = tuple(f"table3.{side}.{r}_mm" for side in mx.SIDES for r in REGIONS)
 METRICS = tuple(SCALARS) + tuple(TRIM_METRICS.values()) + TABLE3
 HOLD = {"thrust": "uuv.cd[0]", "elevator_moment": "uuv.cm[0]"}  # default coupled keys
@@ -147,6 +147,13 @@ def _err(where, what):
     raise ConfigError(f"{where}: {what}")
 
 
+def _only(where, table, allowed, what="key"):
+    """One line naming the first entry of ``table`` not in ``allowed``."""
+    for k in table:
+        if k not in allowed:
+            _err(where, f"unknown {what} {k!r} (allowed: {', '.join(allowed)})")
+
+
 def _number(where, v, positive=False):
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         _err(where, f"{v!r} must be a finite number")
@@ -198,9 +205,7 @@ def parse(tree: dict, source="targets") -> Spec:
     cal = tree.get("calibrate")
     if not isinstance(cal, dict):
         _err(source, 'needs a [calibrate] table with free = { "section.key" = [low, high] }')
-    for k in cal:
-        if k not in SPEC_KEYS:
-            _err(f"{source} [calibrate]", f"unknown key {k!r} (allowed: {', '.join(SPEC_KEYS)})")
+    _only(f"{source} [calibrate]", cal, SPEC_KEYS)
     free_t = cal.get("free")
     if not isinstance(free_t, dict) or not free_t:
         _err(f"{source} calibrate.free", "must name at least one key = [low, high]")
@@ -258,9 +263,7 @@ def parse(tree: dict, source="targets") -> Spec:
     targets = []
     for i, t in enumerate(tree.get("target", [])):
         where = f"{source} target {i + 1}"
-        for k in t:
-            if k not in ("set", "metric", "value", "sigma"):
-                _err(where, f"unknown key {k!r} (allowed: set, metric, value, sigma)")
+        _only(where, t, ("set", "metric", "value", "sigma"))
         metric = t.get("metric")
         if metric not in METRICS:
             _err(where, f"metric = {metric!r} must be one of {', '.join(METRICS)}")
@@ -272,9 +275,7 @@ def parse(tree: dict, source="targets") -> Spec:
     constraints = []
     for i, c in enumerate(tree.get("constraint", [])):
         where = f"{source} constraint {i + 1}"
-        for k in c:
-            if k not in ("metric", "greater", "than", "sigma"):
-                _err(where, f"unknown key {k!r} (allowed: metric, greater, than, sigma)")
+        _only(where, c, ("metric", "greater", "than", "sigma"))
         if "greater" not in c or "than" not in c:
             _err(where, "needs greater = {overrides} and than = {overrides}")
         sides = []
@@ -339,14 +340,14 @@ def case_params(cfg: Config, spec: Spec, *, search: bool, contact: str):
 
 
 def region_masks(params_list):
-    """(cases, 3, N_max) weights of the bottom, middle and top thirds (``reproduce.regions``)."""
+    """(cases, 3, N_max) averaging weights of the Table 3 thirds (``reproduce.region_slices``)."""
     out = []
     for p in params_list:
-        n, size = int(round(float(p.gaskets.count))), p.gaskets.max_count
-        k = n // 3
-        idx = np.arange(size)
-        rows = [(idx < k), (idx >= k) & (idx < n - k), (idx >= n - k) & (idx < n)]
-        out.append([r / r.sum() for r in rows])
+        n = int(round(float(p.gaskets.count)))
+        rows = np.zeros((3, p.gaskets.max_count))
+        for row, r in zip(rows, region_slices(n)):
+            row[r] = 1.0 / (r.stop - r.start)
+        out.append(rows)
     return np.asarray(out, np.float64)
 
 

@@ -148,13 +148,15 @@ def calibration(path: Path, fit: dict):
     y = np.arange(len(targets))
     fig, ax = plt.subplots(figsize=(8, 0.5 * len(targets) + 1.8))
     value = np.array([t["value"] for t in targets])
-    scale = np.where(value != 0, np.abs(value), 1.0)
-    sigma = np.array([t["sigma"] for t in targets]) / scale
+    ref = np.where(value != 0, value, 1.0)  # a zero target is shown against 1
+
+    def ratio(key):
+        return np.array([t[key] for t in targets]) / ref
+
+    sigma = ratio("sigma") * np.sign(ref)
     ax.barh(y, 2 * sigma, left=1 - sigma, color="0.85", label="target ± σ")
-    ax.plot(np.array([t["hard"] for t in targets]) / scale * np.sign(value + (value == 0)), y, "o",
-            label="fit, hard contact")  # fmt: skip
-    ax.plot(np.array([t["smooth"] for t in targets]) / scale * np.sign(value + (value == 0)), y, "x",
-            label="fit, smooth contact")  # fmt: skip
+    ax.plot(ratio("hard"), y, "o", label="fit, hard contact")
+    ax.plot(ratio("smooth"), y, "x", label="fit, smooth contact")
     ax.axvline(1.0, color="k", lw=0.8)
     ax.set_yticks(y, labels, fontsize=7)
     ax.invert_yaxis()

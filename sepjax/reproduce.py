@@ -28,15 +28,18 @@ PAPER_TABLE3 = {
 }
 
 
-def regions(values: np.ndarray) -> tuple[float, float, float]:
-    """Means over the bottom, middle and top thirds: ⌊n/3⌋, n − 2⌊n/3⌋, ⌊n/3⌋ gaskets."""
-    n = len(values)
+REGIONS = ("bottom", "middle", "top")
+
+
+def region_slices(n: int) -> tuple[slice, slice, slice]:
+    """The bottom, middle and top thirds of n gaskets: ⌊n/3⌋, n − 2⌊n/3⌋, ⌊n/3⌋ of them."""
     k = n // 3
-    return (
-        float(np.mean(values[:k])),
-        float(np.mean(values[k : n - k])),
-        float(np.mean(values[n - k :])),
-    )
+    return slice(0, k), slice(k, n - k), slice(n - k, n)
+
+
+def regions(values: np.ndarray) -> tuple[float, float, float]:
+    """Means of ``values`` over the bottom, middle and top thirds (``region_slices``)."""
+    return tuple(float(np.mean(values[r])) for r in region_slices(len(values)))
 
 
 def table3_agreement(t3, count: int = 20) -> dict:
@@ -45,7 +48,7 @@ def table3_agreement(t3, count: int = 20) -> dict:
     for r in t3:
         if r["count"] == count:
             paper = PAPER_TABLE3[r["side"]][count]
-            for region, want in zip(("bottom", "middle", "top"), paper):
+            for region, want in zip(REGIONS, paper):
                 ratios[f"{r['side']}.{region}"] = r[f"{region}_mm"] / want - 1.0
     return {"count": count, "relative_error": ratios,
             "within_30": sum(abs(v) <= 0.3 for v in ratios.values()),
