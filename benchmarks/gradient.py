@@ -20,8 +20,9 @@ import jax.numpy as jnp
 
 jax.config.update("jax_enable_x64", True)
 
-from sepjax import design as dz  # noqa: E402
-from sepjax import objective as ob  # noqa: E402
+from optimize import design as dz  # noqa: E402
+from optimize import objective as ob  # noqa: E402
+from sepjax.case import prepare  # noqa: E402
 from sepjax.config import Config  # noqa: E402
 from sepjax.integrate import rollout  # noqa: E402
 
@@ -52,7 +53,7 @@ def main():
     ap.add_argument("--rss", action="store_true")
     ap.add_argument("--only", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    base, _ = Config.load(None, []).params()
+    base, _ = prepare(Config.load(None, []))
     params = ob.with_mode(base, "smooth")
     obj = ob.baseline(base, 0.5)
     d = dz.of_params(params)

@@ -12,8 +12,9 @@ import time
 import jax
 import jax.numpy as jnp
 
+from sepjax.case import prepare
 from sepjax.config import Config
-from sepjax.integrate import _simulate_jit, simulate
+from sepjax.integrate import compiled_rollout, simulate
 from sepjax.metrics import DEFAULT_TEMPERATURE
 
 
@@ -28,9 +29,9 @@ def main():
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
     for mode in ("smooth", "hard"):
-        params, _ = Config.load(None, [f'sim.contact="{mode}"']).params()
+        params, _ = prepare(Config.load(None, [f'sim.contact="{mode}"']))
         t0 = time.perf_counter()
-        _simulate_jit.lower(params, tuple(jnp.asarray(v) for v in DEFAULT_TEMPERATURE)).compile()
+        compiled_rollout.lower(params, tuple(jnp.asarray(v) for v in DEFAULT_TEMPERATURE)).compile()
         compile_s = time.perf_counter() - t0
         simulate(params)
         simulate(params, progress=True)

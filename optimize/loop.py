@@ -15,8 +15,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from sepjax import design as dz
-from sepjax import objective as ob
+from optimize import design as dz
+from optimize import objective as ob
 
 HISTORY_COLUMNS = ("step", "objective", "pitch_term", "load_term", "stiffness", "count", "spacing")
 
@@ -134,7 +134,7 @@ def integer_candidates(setup: Setup, zs):
 
 
 @jax.jit
-def _hard_terms(k, n, s, params, obj):
+def hard_terms(k, n, s, params, obj):
     """Hard-mode Terms of a (K, C) block of designs; obj batched over K."""
 
     def row(k, n, s, obj):
@@ -147,7 +147,7 @@ def round_counts(state: State, setup: Setup):
     """Finish: evaluate integer neighbours of the best and the last design, and the
     config's own, in hard mode; keep the best for each weight.
 
-    Returns (designs (K, 3) numpy, hard Terms of the winners, index pytree helpers).
+    Returns (designs (K, 3) numpy, hard Terms of the winners).
     """
     zs = np.stack([state.best_z, state.z], axis=1)
     ks, ns, ss = integer_candidates(setup, zs)
@@ -156,7 +156,7 @@ def round_counts(state: State, setup: Setup):
     ks = np.concatenate([ks, base[:, :1]], axis=1)
     ns = np.concatenate([ns, base[:, 1:2]], axis=1)
     ss = np.concatenate([ss, base[:, 2:]], axis=1)
-    t = _hard_terms(jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.hard, setup.obj_hard)
+    t = hard_terms(jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.hard, setup.obj_hard)
     j = np.where(np.isfinite(np.asarray(t.objective)), np.asarray(t.objective), np.inf)
     pick = np.argmin(j, axis=1)
     rows = np.arange(len(ks))

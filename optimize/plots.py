@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sepjax.files import save_figure
+
 
 def _plt():
     import matplotlib
@@ -32,8 +34,7 @@ def history_plots(out: Path, history) -> None:
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "objective.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "objective.png")
 
     fig, axs = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
     for ax, col, label in zip(axs, (4, 5, 6), ("k_e [N/m]", "n (relaxed)", "Δl [m]")):
@@ -43,8 +44,7 @@ def history_plots(out: Path, history) -> None:
     axs[0].set_yscale("log")
     axs[-1].set_xlabel("step")
     fig.tight_layout()
-    fig.savefig(out / "design.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "design.png")
 
 
 def pareto_plot(out: Path, rows: list[dict], paper: list[dict]) -> None:
@@ -64,5 +64,4 @@ def pareto_plot(out: Path, rows: list[dict], paper: list[dict]) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out / "pareto.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "pareto.png")

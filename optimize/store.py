@@ -20,11 +20,7 @@ import numpy as np
 import tomli_w
 
 from optimize.loop import HISTORY_COLUMNS, State
-from sepjax.io import atomic_write, write_text
-
-
-def write_json(path: Path, obj) -> None:
-    write_text(path, json.dumps(obj, indent=2) + "\n")
+from sepjax.files import atomic_write, write_text
 
 
 def read_json(path: Path):

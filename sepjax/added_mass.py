@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from sepjax import geometry as geo
+from sepjax import kinematics as kin
 
 
 def uuv_coefficients(params):
@@ -60,7 +61,8 @@ def exposed_rate(q, qd, params, smooth):
     def xi(x_s, eta2):
         return geo.exposed_start(x_s, eta2, params, smooth)[0]
 
-    return jax.jvp(xi, (q[3], q[5]), (qd[3], qd[5]))
+    p, r = kin.pose(q), kin.rates(qd)
+    return jax.jvp(xi, (p.x_s, p.eta2), (r.xd_s, r.w2))
 
 
 def sub_axes(eta2):
@@ -99,22 +101,21 @@ def sub_solve(force_b, moment, v_s_b, omega_s, eta2, xi_e, xi_e_dot, params):
 
 def impulse(y, params, switches_locked, smooth):
     """The fluid's added-mass impulse: linear in A (2,) and angular about A's origin."""
-    from sepjax.dynamics import absolute_kinematics, sub_velocity_b, uuv_velocity_b
-
-    q, qd = y[:6], y[6:]
-    eta1 = q[2]
-    r_u, _, r_s, _, w_u, w_s = absolute_kinematics(y, params)
+    q, qd = kin.positions(y), kin.velocities(y)
+    p = kin.pose(y)
+    eta1 = p.eta1
+    r_u, _, r_s, _, w_u, w_s = kin.absolute_kinematics(y, params)
     x, z, m = uuv_coefficients(params)
-    vb = uuv_velocity_b(q, qd)
+    vb = kin.uuv_velocity_b(q, qd)
     p_u = geo.b_to_a(jnp.stack([x * vb[0], z * vb[1]]), eta1)
     linear = p_u
     angular = geo.cross(r_u, p_u) + m * w_u
     if params.sub.added_mass:
         mp = params.env.rho * jnp.pi * params.sub.radius**2
-        xi_e, _ = geo.exposed_start(q[3], q[5], params, smooth)
+        xi_e, _ = geo.exposed_start(p.x_s, p.eta2, params, smooth)
         l0, l1, l2 = lambdas(xi_e, params)
-        _, e_y = sub_axes(q[5])
-        v_s = sub_velocity_b(q, qd, params)
+        _, e_y = sub_axes(p.eta2)
+        v_s = kin.sub_velocity_b(q, qd, params)
         w0 = jnp.dot(v_s, e_y)
         on = jnp.where(switches_locked, 0.0, 1.0)
         pi = on * mp * (l0 * w0 + l1 * w_s)

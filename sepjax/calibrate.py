@@ -35,6 +35,7 @@ import numpy as np
 
 from sepjax import metrics as mx
 from sepjax import trim as trim_mod
+from sepjax.case import prepare
 from sepjax.config import (
     DEGREES,
     LIST,
@@ -327,7 +328,7 @@ def case_params(cfg: Config, spec: Spec, *, search: bool, contact: str):
         c = cfg.with_values(**_section_values({**(spec.search if search else {}), **case}))
         c = c.with_values(sim={"contact": contact})
         try:
-            p, _ = c.params()
+            p, _ = prepare(c)
         except ConfigError as e:
             raise ConfigError(f"case {i + 1} ({case}): {e}") from None
         d = tuple(k for k in DERIVED if c.get(*k.split(".")) is None)
@@ -635,7 +636,7 @@ def calibrated_values(cfg: Config, spec: Spec, fitted) -> dict:
     derived and a solved trim (kept "trim"), so that sweeps over the
     calibrated config derive and trim again per point.
     """
-    base, _ = cfg.params()
+    base, _ = prepare(cfg)
     tree = as_run(base)
     run = as_run(fitted)
     keys = [f.parts[:2] for f in spec.free] + [tuple(k.split(".")) for k in spec.tie]
@@ -655,7 +656,7 @@ def calibrated_values(cfg: Config, spec: Spec, fitted) -> dict:
 def write(out: Path, cfg: Config, spec: Spec, result: dict, *, plots=True) -> None:
     import tomli_w
 
-    from sepjax.io import write_text
+    from sepjax.files import write_text
 
     out.mkdir(parents=True, exist_ok=True)
     fitted = result.pop("_fitted_params")

@@ -11,7 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from sepjax.case import prepare
 from sepjax.config import Config, ConfigError
+from sepjax.keys import must
 
 EXIT_USAGE, EXIT_NUMERICAL = 2, 3
 
@@ -72,7 +74,7 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _out_dir(out: Path | None, force: bool) -> Path:
+def out_dir(out: Path | None, force: bool) -> Path:
     if out is None:
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
         out = Path("runs") / stamp
@@ -89,7 +91,7 @@ def _out_dir(out: Path | None, force: bool) -> Path:
 
 def _trim_cmd(args) -> int:
     cfg = Config.load(args.config, args.overrides)
-    params, _ = cfg.params()
+    params, _ = prepare(cfg)
     from sepjax.io import trim_dict
 
     t = trim_dict(params)
@@ -104,14 +106,16 @@ def _trim_cmd(args) -> int:
 
 def _simulate_cmd(args) -> int:
     cfg = Config.load(args.config, args.overrides)
-    params, _ = cfg.params()
-    out = _out_dir(args.out, args.force)
+    params, _ = prepare(cfg)
+    out = out_dir(args.out, args.force)
     from sepjax.integrate import simulate
     from sepjax.io import write_run
 
     result = simulate(params, progress=True)
     m = result.metrics
     if not bool(result.ok):
+        from sepjax import kinematics as kin
+
         y = np.asarray(m.last_finite_state)
 
         def vec(v):
@@ -120,24 +124,29 @@ def _simulate_cmd(args) -> int:
         print(
             f"sepjax: numerical failure: the state is not finite at t = {float(m.nonfinite_time):.6g} s "
             f"(stage {int(m.last_finite_stage)}); last finite state at t = "
-            f"{float(m.last_finite_time):.6g} s: q = {vec(y[:6])}, qdot = {vec(y[6:])}; "
+            f"{float(m.last_finite_time):.6g} s: q = {vec(kin.positions(y))}, qdot = {vec(kin.velocities(y))}; "
             "try a smaller sim.dt",
             file=sys.stderr,
         )
         return EXIT_NUMERICAL
-    summary = write_run(out, result, params, plots=not args.no_plots)
+    summary = write_run(out, result, params)
+    if not args.no_plots:
+        from sepjax import plots as pl
+        from sepjax.io import trajectory_arrays
+
+        pl.write_all(out, trajectory_arrays(result, params), params)
     for s in summary["strikes"]:
         when = "" if s["time_s"] is None else f" at t = {s['time_s']:.4f} s"
         print(f"sepjax: warning: {s['kind']}{when}: {s['what']}", file=sys.stderr)
-    _report(summary, out)
+    _report(summary, out, plots=not args.no_plots)
     return 0
 
 
-def _report(s: dict, out: Path):
+def _report(s: dict, out: Path, *, plots: bool):
     def fmt(v, unit):
         return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.4g} {unit}"
 
-    print(f"wrote {out}/ (trajectory.npz, summary.json, config.toml, plots)")
+    print(f"wrote {out}/ (trajectory.npz, summary.json, config.toml{', plots' if plots else ''})")
     print(f"  sub-vehicle peak pitch  {fmt(s['pitch_sub_deg'], 'deg')}")
     print(f"  UUV peak pitch change   {fmt(s['pitch_uuv_deg'], 'deg')}")
     print(f"  peak gasket load        {fmt(s['peak_load_N'], 'N')}")
@@ -159,12 +168,12 @@ def _sweep_cmd(args) -> int:
         print(f"wrote {args.resume}/sweep.csv ({len(table)} rows)")
         return 0
     if args.chunk < 1:
-        raise ConfigError(f"--chunk = {args.chunk}: must be an integer >= 1")
+        raise ConfigError(must("--chunk", args.chunk, "an integer >= 1"))
     if bool(args.grid) == (args.samples is not None):
         raise ConfigError("sweep: give --grid (a product grid) or --samples with --vary, not both")
     if args.samples is not None:
         if args.samples < 1:
-            raise ConfigError(f"--samples = {args.samples}: must be an integer >= 1")
+            raise ConfigError(must("--samples", args.samples, "an integer >= 1"))
         if not args.vary:
             raise ConfigError("--samples: needs at least one --vary section.key=uniform:a:b")
         points = sweep.sample_points([sweep.parse_vary(v) for v in args.vary], args.samples,
@@ -173,11 +182,11 @@ def _sweep_cmd(args) -> int:
         points = sweep.grid_points([sweep.parse_grid(g) for g in args.grid])
     cfg = Config.load(args.config, args.overrides)
     sweep.build(cfg, points[:1])  # a bad key or value fails here, before any output
-    out = _out_dir(args.out, args.force)
+    out = out_dir(args.out, args.force)
     out.mkdir(parents=True, exist_ok=True)
     import tomli_w
 
-    from sepjax.io import write_text
+    from sepjax.files import write_text
 
     base = {sec: dict(t) for sec, t in cfg.values.items()}
     table = base.get("sub", {}).get("normal_coefficient_table")
@@ -219,7 +228,7 @@ def _reproduce_cmd(args) -> int:
     from sepjax import reproduce
 
     cfg = Config.load(args.config, args.overrides)
-    out = _out_dir(args.out, args.force)
+    out = out_dir(args.out, args.force)
     r = reproduce.run(cfg, out, plots=not args.no_plots)
     for f in r["findings"]:
         print(f"  {f['verdict']:>13s}: {f['claim']}")
@@ -236,7 +245,7 @@ def _calibrate_cmd(args) -> int:
     spec = calibrate.load(args.targets)
     cfg = Config.load(args.config, args.overrides)
     calibrate.case_params(cfg, spec, search=False, contact="hard")  # bad input fails here
-    out = _out_dir(args.out, args.force)
+    out = out_dir(args.out, args.force)
     result = calibrate.fit(cfg, spec)
     calibrate.write(out, cfg, spec, result, plots=not args.no_plots)
     for t in result["targets"]:

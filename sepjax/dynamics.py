@@ -1,8 +1,7 @@
 """Equations of motion of the three stages (MODEL.md §5; paper eqs 36, 41).
 
-State y = (q, q̇), shape (12,), q = (x_u, y_u, eta1, x_s, y_s, eta2): the UUV
-centroid in A [m], its pitch [rad], the sub-vehicle centroid in the tube
-frame C [m] and its pitch relative to the tube [rad].
+State y = (q, q̇), shape (12,), read by name through ``kinematics.pose`` and
+``kinematics.rates``.
 """
 
 from __future__ import annotations
@@ -14,6 +13,15 @@ import jax.numpy as jnp
 from sepjax import added_mass as am
 from sepjax import forces as fz
 from sepjax import geometry as geo
+from sepjax.kinematics import (
+    pose,
+    positions,
+    rates,
+    sub_centroid_b,
+    sub_velocity_b,
+    uuv_velocity_b,
+    velocities,
+)
 
 
 class Switches(NamedTuple):
@@ -37,26 +45,10 @@ class Aux(NamedTuple):
     xi_right: jnp.ndarray
 
 
-def sub_centroid_b(q, params):
-    """Sub-vehicle centroid relative to o_B in B: (x_la − y_s, y_la + x_s) [m]."""
-    return jnp.stack([params.tube.x - q[4], params.tube.y + q[3]])
-
-
-def uuv_velocity_b(q, qd):
-    """UUV centroid velocity in B components [m/s]."""
-    return geo.a_to_b(qd[:2], q[2])
-
-
-def sub_velocity_b(q, qd, params):
-    """Absolute sub-vehicle centroid velocity in B components [m/s]."""
-    p = sub_centroid_b(q, params)
-    return uuv_velocity_b(q, qd) + qd[2] * jnp.stack([-p[1], p[0]]) + jnp.stack([-qd[4], qd[3]])
-
-
 def uuv_external(q, qd, params):
     """Forces on the UUV other than the interaction, in B, and its moment."""
-    eta1, u = q[2], params.uuv
-    hydro_f, hydro_m = fz.uuv_hydro(uuv_velocity_b(q, qd), qd[2], params)
+    eta1, u = pose(q).eta1, params.uuv
+    hydro_f, hydro_m = fz.uuv_hydro(uuv_velocity_b(q, qd), rates(qd).w1, params)
     force = (
         fz.weight(u.mass, eta1, params.env.g)
         + hydro_f
@@ -69,7 +61,7 @@ def uuv_external(q, qd, params):
 def stage1_accelerations(q, qd, params, uuv_force, uuv_moment):
     """Composite-body accelerations (eq 41): returns q̈ with the sub's part zero."""
     m_u, m_s = params.uuv.mass, params.sub.mass
-    eta1, w1 = q[2], qd[2]
+    eta1, w1 = pose(q).eta1, rates(qd).w1
     p = jnp.stack([params.tube.x, params.tube.y + params.sub.tail_length])
     g_s = fz.weight(m_s, eta1, params.env.g)
     b_s, _, xi_b = fz.sub_buoyancy(eta1, 0.0, params.sub.tail_length, params, True)
@@ -94,7 +86,7 @@ def stage1_accelerations(q, qd, params, uuv_force, uuv_moment):
 def interaction(q, params, switches: Switches, smooth: bool):
     """Thrust plus gaskets on the sub-vehicle: force in B, moment on the sub,
     moment on the UUV (opposite forces at the same points), and the Aux."""
-    x_s, y_s, eta2 = q[3], q[4], q[5]
+    x_s, y_s, eta2 = pose(q)[3:]
     f_l, f_r, c_l, c_r, (d_l, d_r, xi_l, xi_r, x_i) = fz.gasket_forces(
         x_s, y_s, eta2, params, smooth
     )
@@ -116,8 +108,8 @@ def interaction(q, params, switches: Switches, smooth: bool):
 def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment):
     """Newton–Euler for each body (eq 36): q̈ and the Aux."""
     m_s = params.sub.mass
-    eta1, x_s, eta2 = q[2], q[3], q[5]
-    w1 = qd[2]
+    p, r = pose(q), rates(qd)
+    eta1, x_s, eta2, w1 = p.eta1, p.x_s, p.eta2, r.w1
     f_int, m_int_sub, m_int_uuv, aux = interaction(q, params, switches, smooth)
 
     a_u, eta1_dd = am.uuv_accelerations(
@@ -126,17 +118,17 @@ def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment
 
     xi_e, raw = geo.exposed_start(x_s, eta2, params, smooth)
     v_s = sub_velocity_b(q, qd, params)
-    h_force, h_moment = fz.sub_hydro(v_s, w1 + qd[5], eta2, xi_e, raw, params, smooth)
+    h_force, h_moment = fz.sub_hydro(v_s, w1 + r.w2, eta2, xi_e, raw, params, smooth)
     b_force, b_moment, _ = fz.sub_buoyancy(eta1, eta2, xi_e, params, False)
     g_s = fz.weight(m_s, eta1, params.env.g)
     f_s, m_s_total = g_s + h_force + b_force + f_int, h_moment + b_moment + m_int_sub
     if params.sub.added_mass:
         xi_e_dot = am.exposed_rate(q, qd, params, smooth)[1]
-        a_s, w_dot = am.sub_solve(f_s, m_s_total, v_s, w1 + qd[5], eta2, xi_e, xi_e_dot, params)
+        a_s, w_dot = am.sub_solve(f_s, m_s_total, v_s, w1 + r.w2, eta2, xi_e, xi_e_dot, params)
     else:
         a_s, w_dot = f_s / m_s, m_s_total / params.sub.inertia
 
-    xd_s, yd_s = qd[3], qd[4]
+    xd_s, yd_s = r.xd_s, r.yd_s
     px, py = sub_centroid_b(q, params)
     known = jnp.stack(
         [
@@ -155,7 +147,7 @@ def vector_field_aux(t, y, args):
     del t  # autonomous within a step: time enters only through the switches
     params, switches = args
     smooth = params.sim.smooth
-    q, qd = y[:6], y[6:]
+    q, qd = positions(y), velocities(y)
     uuv_force, uuv_moment = uuv_external(q, qd, params)
     qdd23, aux = stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment)
     qdd1 = stage1_accelerations(q, qd, params, uuv_force, uuv_moment)
@@ -168,31 +160,3 @@ def vector_field_aux(t, y, args):
 def vector_field(t, y, args):
     """ẏ = f(t, y, args) for ``args = (params, switches)``, shape (12,)."""
     return vector_field_aux(t, y, args)[0]
-
-
-def absolute_kinematics(y, params):
-    """Both centroids' positions and velocities in A, and both absolute angular rates.
-
-    Returns (r_u, v_u, r_s, v_s, omega_u, omega_s); lengths in m, rates in rad/s.
-    """
-    q, qd = y[:6], y[6:]
-    eta1 = q[2]
-    r_u, v_u = q[:2], qd[:2]
-    r_s = r_u + geo.b_to_a(sub_centroid_b(q, params), eta1)
-    v_s = geo.b_to_a(sub_velocity_b(q, qd, params), eta1)
-    return r_u, v_u, r_s, v_s, qd[2], qd[2] + qd[5]
-
-
-def momentum(y, params):
-    """Total linear momentum in A [kg m/s] (2,) and angular momentum about the
-    origin of A [kg m²/s], for checking conservation."""
-    m_u, m_s = params.uuv.mass, params.sub.mass
-    r_u, v_u, r_s, v_s, w_u, w_s = absolute_kinematics(y, params)
-    linear = m_u * v_u + m_s * v_s
-    angular = (
-        params.uuv.inertia * w_u
-        + params.sub.inertia * w_s
-        + m_u * geo.cross(r_u, v_u)
-        + m_s * geo.cross(r_s, v_s)
-    )
-    return linear, angular

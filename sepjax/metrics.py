@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sepjax import geometry as geo
+from sepjax import kinematics as kin
 
 NAN = jnp.nan
 SIDES = ("left", "right")
@@ -76,7 +77,7 @@ def init(params, y0) -> Acc:
     return Acc(m, nan, nan, nan, z - jnp.inf, z - jnp.inf)
 
 
-def _body_gap(x_s, y_s, eta2, params, *, left: bool):
+def body_gap(x_s, y_s, eta2, params, *, left: bool):
     """Smallest wall gap of one side of the body inside the tube, and its station [m]."""
     s, length = params.sub, params.tube.length
     c2, t2 = jnp.cos(eta2), jnp.tan(eta2)
@@ -103,8 +104,8 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
     """Fold the state at the start of one RK4 step into the accumulators."""
     m = acc.m
     s, tube, g = params.sub, params.tube, params.gaskets
-    q, qd = y[:6], y[6:]
-    x_s, y_s, eta2 = q[3], q[4], q[5]
+    q, qd = kin.pose(y), kin.rates(y)
+    x_s, y_s, eta2 = q.x_s, q.y_s, q.eta2
     stage2 = ~switches.locked & ~switches.latched
     in_tube = ~switches.latched
 
@@ -126,8 +127,8 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
     on_r = real & (aux.xi_right > -s.tail_length) & (aux.xi_right < s.head_length)
     gap_l = jnp.where(on_l, l_e - aux.delta_left, jnp.inf)
     gap_r = jnp.where(on_r, l_e - aux.delta_right, jnp.inf)
-    body_l, station_l = _body_gap(x_s, y_s, eta2, params, left=True)
-    body_r, station_r = _body_gap(x_s, y_s, eta2, params, left=False)
+    body_l, station_l = body_gap(x_s, y_s, eta2, params, left=True)
+    body_r, station_r = body_gap(x_s, y_s, eta2, params, left=False)
     clearance = jnp.minimum(body_l, body_r)  # covers the gasket stations too
     lip_dl, lip_dr, lip_xl, lip_xr = geo.compressions(x_s, y_s, eta2, tube.length, params)
     lip_on_l = (lip_xl > -s.tail_length) & (lip_xl < s.head_length)
@@ -142,7 +143,7 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
 
     tail = geo.tail_station(x_s, eta2, params)
     tail_y = y_s - s.tail_length * jnp.sin(eta2)
-    tail_speed = qd[3] + s.tail_length * jnp.sin(eta2) * qd[5]
+    tail_speed = qd.xd_s + s.tail_length * jnp.sin(eta2) * qd.w2
     exits = switches.latched & ~latched_before
     frac = (tube.length - acc.prev_tail) / (tail - acc.prev_tail)
     back = switches.latched & ~exits & (tail < tube.length) & (jnp.abs(tail_y) < tube.radius)
@@ -153,7 +154,7 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
     )
     m = m._replace(
         pitch_sub=smax(m.pitch_sub, jnp.abs(eta2)),
-        pitch_uuv=smax(m.pitch_uuv, jnp.abs(q[2] - params.uuv.pitch)),
+        pitch_uuv=smax(m.pitch_uuv, jnp.abs(q.eta1 - params.uuv.pitch)),
         peak_load=smax(m.peak_load, load),
         peak_gasket_force=smax(m.peak_gasket_force, single),
         load_fluctuation=m.load_fluctuation + fluct_step,

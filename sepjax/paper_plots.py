@@ -10,7 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sepjax.plots import _save  # noqa: E402
+from sepjax import kinematics as kin  # noqa: E402
+from sepjax.files import save_figure  # noqa: E402
 
 
 def _label(case):
@@ -31,7 +32,8 @@ def fig8(out: Path, res, params, cases, idx):
     for col, i in enumerate(idx):
         t, y, st, cl, cr, *_ = _runs(res, i)
         n = int(cases[i][1])
-        gamma = (y[:, 3] - y[0, 3]) / float(params[i].tube.length)
+        x_s = kin.part(y, "x_s")
+        gamma = (x_s - x_s[0]) / float(params[i].tube.length)
         inside = st == 2
         for row, (c, side) in enumerate(((cl, "left"), (cr, "right"))):
             ax = axs[row, col]
@@ -42,7 +44,7 @@ def fig8(out: Path, res, params, cases, idx):
             ax.set_ylabel("compression [mm]")
             ax.grid(alpha=0.3)
     fig.tight_layout()
-    _save(fig, out / "fig08_compression.png")
+    save_figure(fig, out / "fig08_compression.png")
 
 
 def forces(out: Path, res, cases, idx, name):
@@ -65,7 +67,7 @@ def _finish_pair(fig, axs, titles, xlabel, ylabel, path):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def motion(out: Path, res, cases, idx, cols, labels, name, scale):
@@ -73,7 +75,7 @@ def motion(out: Path, res, cases, idx, cols, labels, name, scale):
     for i in idx:
         t, y, *_ = _runs(res, i)
         for ax, c, s in zip(axs.flat, cols, scale):
-            ax.plot(t, y[:, c] * s, label=_label(cases[i]), lw=1)
+            ax.plot(t, kin.part(y, c) * s, label=_label(cases[i]), lw=1)
     for ax, lab in zip(axs.flat, labels):
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
@@ -81,7 +83,7 @@ def motion(out: Path, res, cases, idx, cols, labels, name, scale):
         ax.set_xlabel("t [s]")
     axs.flat[0].legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, out / name)
+    save_figure(fig, out / name)
 
 
 def fig12(out: Path, res, params, cases, idx):
@@ -98,11 +100,11 @@ def fig12(out: Path, res, params, cases, idx):
                  out / "fig12_max_compression.png")  # fmt: skip
 
 
-SUB = ([3, 4, 5, 9, 10, 11], ["x_s [m]", "y_s [mm]", "η2 [deg]", "ẋ_s [m/s]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
+SUB = (["x_s", "y_s", "eta2", "xd_s", "yd_s", "w2"], ["x_s [m]", "y_s [mm]", "η2 [deg]", "ẋ_s [m/s]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
        [1, 1e3, np.degrees(1), 1, 1e3, np.degrees(1)])  # fmt: skip
-UUV = ([0, 1, 2, 6, 7, 8], ["x_u [m]", "y_u [m]", "η1 [deg]", "ẋ_u [m/s]", "ẏ_u [m/s]", "η̇1 [deg/s]"],
+UUV = (["x_u", "y_u", "eta1", "xd_u", "yd_u", "w1"], ["x_u [m]", "y_u [m]", "η1 [deg]", "ẋ_u [m/s]", "ẏ_u [m/s]", "η̇1 [deg/s]"],
        [1, 1, np.degrees(1), 1, 1, np.degrees(1)])  # fmt: skip
-LATERAL = ([4, 5, 10, 11], ["y_s [mm]", "η2 [deg]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
+LATERAL = (["y_s", "eta2", "yd_s", "w2"], ["y_s [mm]", "η2 [deg]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
            [1e3, np.degrees(1), 1e3, np.degrees(1)])  # fmt: skip
 
 

@@ -11,21 +11,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-
-def _save(fig, path: Path):
-    from sepjax.io import atomic_write
-
-    atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110))
-    plt.close(fig)
+from sepjax import kinematics as kin  # noqa: E402
+from sepjax.files import save_figure  # noqa: E402
 
 
 def motion(arrays, params, path: Path):
-    t, q = arrays["t"], arrays["q"]
+    t, q = arrays["t"], kin.pose(arrays["q"])
     fig, ax = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
     rows = [
-        ("x_u [m]", q[:, 0]), ("y_u [m]", q[:, 1]), ("η1 UUV pitch [deg]", np.degrees(q[:, 2])),
-        ("x_s in tube [m]", q[:, 3]), ("y_s in tube [mm]", q[:, 4] * 1e3),
-        ("η2 sub pitch in tube [deg]", np.degrees(q[:, 5])),
+        ("x_u [m]", q.x_u), ("y_u [m]", q.y_u), ("η1 UUV pitch [deg]", np.degrees(q.eta1)),
+        ("x_s in tube [m]", q.x_s), ("y_s in tube [mm]", q.y_s * 1e3),
+        ("η2 sub pitch in tube [deg]", np.degrees(q.eta2)),
     ]  # fmt: skip
     for a, (label, v) in zip(ax.flat, rows):
         a.plot(t, v)
@@ -35,7 +31,7 @@ def motion(arrays, params, path: Path):
         a.set_xlabel("t [s]")
     fig.suptitle("Motion of the UUV (top) and the sub-vehicle (bottom)")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def _stages(ax, arrays):
@@ -60,7 +56,7 @@ def compression(arrays, params, path: Path):
         a.set_xlabel("sub-vehicle displacement in the tube γ_t [m]")
     ax[0].set_ylabel("compression [mm]")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def forces(arrays, params, path: Path):
@@ -73,7 +69,7 @@ def forces(arrays, params, path: Path):
     ax.set_ylabel("combined gasket force [kN]")
     ax.legend()
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def write_all(out: Path, arrays, params):
@@ -104,7 +100,7 @@ def sweep_plots(out: Path, keys, table, metric_keys):
         for ax in axs[-1]:
             ax.set_xlabel(key)
         fig.tight_layout()
-        _save(fig, out / f"sweep_{key.replace('.', '_')}.png")
+        save_figure(fig, out / f"sweep_{key.replace('.', '_')}.png")
 
 
 def hydro_fit(path: Path, table, fit):
@@ -121,7 +117,7 @@ def hydro_fit(path: Path, table, fit):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def cn_table(path: Path, table):
@@ -136,7 +132,7 @@ def cn_table(path: Path, table):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def calibration(path: Path, fit: dict):
@@ -165,4 +161,4 @@ def calibration(path: Path, fit: dict):
     ax.grid(alpha=0.3, axis="x")
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)

@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from sepjax import batch
+from sepjax import kinematics as kin
 from sepjax import metrics as mx
 from sepjax.config import Config
-from sepjax.io import write_text
+from sepjax.files import write_text
 from sepjax.sweep import METRIC_KEYS, build
 
 CASES = [("1", 20, 2.5e5), ("1", 20, 5e5), ("1", 20, 1e6),
@@ -104,11 +105,12 @@ def _table3(out, summaries):
     return rows
 
 
-def _peak(res, i, col, stage_only=True):
+def _peak(res, i, name):
+    """Largest |part| of run i in stage 2."""
     tr = res.trajectory
     st = np.asarray(tr.stage[i])
-    v = np.abs(np.asarray(tr.y[i])[:, col])
-    return float(v[st == 2].max()) if stage_only else float(v.max())
+    v = np.abs(kin.part(np.asarray(tr.y[i]), name))
+    return float(v[st == 2].max())
 
 
 def _verdict(ok):
@@ -128,10 +130,10 @@ def check_findings(summaries, res, params) -> list[dict]:
     uuv = np.array([s["pitch_uuv_deg"] for s in summaries])
     fluct = np.array([s["load_fluctuation_N"] for s in summaries])
     exit_t = np.array([np.nan if s["exit_time_s"] is None else s["exit_time_s"] for s in summaries])
-    lateral = np.array([_peak(res, i, 4) * 1e3 for i in range(6)])
-    lat_v = np.array([_peak(res, i, 10) for i in range(6)])
+    lateral = np.array([_peak(res, i, "y_s") * 1e3 for i in range(6)])
+    lat_v = np.array([_peak(res, i, "yd_s") for i in range(6)])
     eta1_end = np.array(
-        [np.degrees(float(np.asarray(res.trajectory.y[i])[-1, 2])) for i in range(6)]
+        [np.degrees(float(kin.part(np.asarray(res.trajectory.y[i])[-1], "eta1"))) for i in range(6)]
     )
     eta10 = np.degrees(float(params[0].uuv.pitch))
 

@@ -19,8 +19,9 @@ import numpy as np
 
 from sepjax import batch
 from sepjax import metrics as mx
+from sepjax.case import prepare
 from sepjax.config import Config, ConfigError, parse_override
-from sepjax.io import write_text
+from sepjax.files import write_text
 
 METRIC_KEYS = ("pitch_sub_deg", "pitch_uuv_deg", "peak_load_N", "peak_gasket_force_N",
                "load_fluctuation_N", "exit_time_s", "exit_speed_mps", "min_clearance_mm")  # fmt: skip
@@ -91,7 +92,7 @@ def build(cfg: Config, points: list[dict], *, contact: str | None = None):
         if contact is not None:
             sections.setdefault("sim", {})["contact"] = contact
         try:
-            params, _ = cfg.with_values(**sections).params()
+            params, _ = prepare(cfg.with_values(**sections))
         except ConfigError as e:
             raise ConfigError(f"point {i} ({_fmt(point)}): {e}") from None
         out.append(params)

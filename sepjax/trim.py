@@ -7,6 +7,7 @@ attack α0 [rad] at the given speed U0 and pitch η10.
 
 from __future__ import annotations
 
+import copy
 import functools
 from typing import NamedTuple
 
@@ -16,6 +17,7 @@ import numpy as np
 
 from sepjax.dynamics import Switches, vector_field
 from sepjax.integrate import initial_state
+from sepjax.params import Sim
 
 
 class Trim(NamedTuple):
@@ -79,12 +81,24 @@ def _newton_jvp(tol, max_iter, primals, tangents):
     return (x, res, it), (d_x, jnp.zeros_like(res), np.zeros(np.shape(it), jax.dtypes.float0))
 
 
+_SIM = Sim()
+
+
+def _shared_sim(params):
+    """``params`` with the default ``Sim``: stage 1 does not read the integration
+    settings, and their static fields (step count, contact mode) would otherwise
+    compile a new trim solver for every run length."""
+    shared = copy.copy(params)
+    object.__setattr__(shared, "sim", _SIM)  # Params' checks would pair it with launch.time
+    return shared
+
+
 def solve(params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
     """Trim the UUV at ``params.uuv.speed`` and ``params.uuv.pitch``.
 
     Raises ``ValueError`` naming the residual when Newton does not converge.
     """
-    x, res, it = newton(params, tol, max_iter)
+    x, res, it = newton(_shared_sim(params), tol, max_iter)
     if not bool(jnp.isfinite(res)) or float(res) > tol:
         raise ValueError(
             f"trim: Newton did not converge in {int(it)} iterations (residual "

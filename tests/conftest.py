@@ -12,12 +12,13 @@ import pytest  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+from sepjax.case import prepare  # noqa: E402
 from sepjax.config import Config  # noqa: E402
 
 
 def make_params(*overrides, **kw):
     """Params from the default config with ``section.key=value`` overrides."""
-    return Config.load(None, list(overrides)).params(**kw)[0]
+    return prepare(Config.load(None, list(overrides)), **kw)[0]
 
 
 @pytest.fixture(scope="session")

@@ -8,7 +8,8 @@ from conftest import make_params
 
 from sepjax import added_mass as am
 from sepjax import integrate
-from sepjax.dynamics import momentum
+from sepjax import kinematics as kin
+from sepjax.kinematics import momentum
 
 AM = ("uuv.added_mass=[300.0, 2000.0, 5000.0]", "sub.added_mass=true")
 
@@ -104,11 +105,11 @@ def test_gradients_with_added_mass_match_finite_differences():
     p = make_params(*AM, "sim.duration=1.1")
 
     def pitch(k):
-        return jnp.abs(
-            integrate.rollout(p.replace(gaskets=p.gaskets.replace(stiffness=k))).final_state[5]
-        )
+        final = integrate.rollout(p.replace(gaskets=p.gaskets.replace(stiffness=k))).final_state
+        return jnp.abs(kin.part(final, "eta2"))
 
-    g = float(jax.jit(jax.jacfwd(pitch))(5e5))
-    f = jax.jit(pitch)
-    fd = (float(f(5e5 + 0.5)) - float(f(5e5 - 0.5))) / 1.0
+    # one compiled program gives the value (for the differences) and the derivative
+    value_and_slope = jax.jit(lambda k: jax.jvp(pitch, (k,), (jnp.ones(()),)))
+    g = float(value_and_slope(5e5)[1])
+    fd = (float(value_and_slope(5e5 + 0.5)[0]) - float(value_and_slope(5e5 - 0.5)[0])) / 1.0
     assert np.isfinite(g) and g == pytest.approx(fd, rel=1e-4)

@@ -55,8 +55,9 @@ SHARDED = textwrap.dedent("""
     import jax, numpy as np
     jax.config.update("jax_enable_x64", True)
     from sepjax import batch
+    from sepjax.case import prepare
     from sepjax.config import Config
-    ps = [Config.load(None, [*{short!r}, 'sim.contact="hard"', f"gaskets.stiffness={{k}}"]).params()[0]
+    ps = [prepare(Config.load(None, [*{short!r}, 'sim.contact="hard"', f"gaskets.stiffness={{k}}"]))[0]
           for k in (2e5, 4e5, 8e5)]
     assert len(jax.devices()) == 2
     b = batch.stack(ps)

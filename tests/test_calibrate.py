@@ -8,6 +8,7 @@ from conftest import SHORT, make_params
 
 from sepjax import calibrate as cal
 from sepjax import cli, trim
+from sepjax.case import prepare
 from sepjax.config import Config, ConfigError
 from sepjax.integrate import simulate
 from sepjax.metrics import summary
@@ -79,7 +80,7 @@ def test_recovers_two_parameters_from_targets_it_generated(tmp_path):
     # calibrated.toml, rerun in hard mode, gives the fitted hard-mode values.
     t = fit["targets"][0]
     over = [f"{k}={v}" for k, v in t["set"].items()] + ['sim.contact="hard"']
-    p, _ = Config.load(out / "calibrated.toml", over).params()
+    p, _ = prepare(Config.load(out / "calibrated.toml", over))
     np.testing.assert_allclose(
         summary(simulate(p).metrics, p)["pitch_sub_deg"], t["hard"], rtol=1e-9
     )

@@ -7,7 +7,9 @@ from conftest import make_params
 from reference_model import Reference
 
 from sepjax import integrate
-from sepjax.dynamics import Switches, momentum, vector_field
+from sepjax import kinematics as kin
+from sepjax.dynamics import Switches, vector_field
+from sepjax.kinematics import momentum
 
 FREE = (
     "env.rho=0",
@@ -29,7 +31,7 @@ def test_momentum_is_conserved_without_external_forces(mode):
     lin, ang = jax.vmap(lambda y: momentum(y, p))(ys)
     lin, ang = np.asarray(lin), np.asarray(ang)
     # Scale: the momenta the two bodies exchange, |m_s v_s| and |m_s r_s × v_s| at their peak.
-    from sepjax.dynamics import absolute_kinematics
+    from sepjax.kinematics import absolute_kinematics
 
     _, _, r_s, v_s, _, _ = jax.vmap(lambda y: absolute_kinematics(y, p))(ys)
     m_s = float(p.sub.mass)
@@ -44,18 +46,19 @@ def test_stage1_lock_keeps_the_sub_vehicle_fixed_in_the_tube():
     p = make_params("sim.duration=0.6")
     tr = integrate.simulate(p).trajectory
     locked = np.asarray(tr.stage) == 1
-    q = np.asarray(tr.y)[locked]
-    np.testing.assert_array_equal(q[:, 3:6], np.tile([p.sub.tail_length, 0, 0], (len(q), 1)))
-    np.testing.assert_array_equal(q[:, 9:], 0.0)
+    y = np.asarray(tr.y)[locked]
+    q, qd = kin.pose(y), kin.rates(y)
+    np.testing.assert_array_equal(q.x_s, float(p.sub.tail_length))
+    np.testing.assert_array_equal(np.stack([q.y_s, q.eta2, qd.xd_s, qd.yd_s, qd.w2]), 0.0)
 
 
 def test_interaction_forces_do_not_change_total_momentum_rate():
     """Instantaneous check in an arbitrary in-tube state: d/dt of the total momentum
     equals the external forces alone (zero when they are switched off)."""
     p = make_params(*FREE, 'sim.contact="hard"')
-    y = np.zeros(12)
-    y[:6] = [0.3, -0.2, 0.15, 1.4, 0.004, -0.01]
-    y[6:] = [1.0, 0.1, 0.2, 3.0, -0.05, 0.3]
+    y = kin.state(
+        kin.Pose(0.3, -0.2, 0.15, 1.4, 0.004, -0.01), kin.Rates(1.0, 0.1, 0.2, 3.0, -0.05, 0.3)
+    )
     sw = Switches(np.array(False), np.array(True), np.array(False))
     ydot = vector_field(0.0, y, (p, sw))
     _, jvp = jax.jvp(lambda y: momentum(y, p), (y,), (ydot,))

@@ -28,7 +28,7 @@ def test_body_gap_is_the_minimum_over_the_whole_body_inside_the_tube(x_s, y_s, e
     # the geometry these stations were chosen for: a 3.49 m tube, 20 mm clearance
     params = make_params("sub.radius=0.25", "tube.radius=0.27", "sub.head_length=2.6")
     for left in (True, False):
-        gap, station = mx._body_gap(
+        gap, station = mx.body_gap(
             jnp.array(x_s), jnp.array(y_s), jnp.array(eta2), params, left=left
         )
         assert float(gap) == pytest.approx(_brute_gap(x_s, y_s, eta2, params, left), abs=1e-7)

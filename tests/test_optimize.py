@@ -16,9 +16,10 @@ import pytest
 from conftest import SHORT
 
 from optimize import cli, loop
+from optimize import design as dz
+from optimize import objective as ob
 from sepjax import cli as sepjax_cli
-from sepjax import design as dz
-from sepjax import objective as ob
+from sepjax.case import prepare
 from sepjax.config import Config
 
 SETS = [a for s in SHORT for a in ("--set", s)]
@@ -184,6 +185,6 @@ def test_pareto_front_stiffness_rises_from_the_load_end_to_the_pitch_end(tmp_pat
 
 
 def test_resumed_config_matches_the_original(w05, short_params):
-    base, _ = Config.load(w05 / "config.toml").params()
+    base, _ = prepare(Config.load(w05 / "config.toml"))
     assert float(base.uuv.thrust) == float(short_params.uuv.thrust)
     assert base.sim.n_steps == short_params.sim.n_steps

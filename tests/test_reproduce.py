@@ -8,6 +8,7 @@ import pytest
 from conftest import SHORT
 
 from sepjax import cli, reproduce
+from sepjax.case import prepare
 from sepjax.config import Config
 
 SETS = [a for s in SHORT for a in ("--set", s)]
@@ -63,7 +64,7 @@ def test_calibrated_sets_show_the_papers_trade_off(config, tmp_path):
                   "left gaskets' maximum compression grows towards the top of the tube"):  # fmt: skip
         assert holds[claim], claim
     assert all(not s["strikes"] for s in r["summaries"])
-    params, _ = cfg.params()
+    params, _ = prepare(cfg)
     assert abs(float(params.uuv.thrust) / 40.42 - 1) < 0.01
     assert abs(float(params.uuv.elevator_moment) / 4470.44 - 1) < 0.01
     left20 = next(t for t in r["table3"] if t["side"] == "left" and t["count"] == 20)

@@ -2,7 +2,7 @@
 
 import pytest
 
-from sepjax.io import atomic_write, write_text
+from sepjax.files import atomic_write, write_text
 
 
 def test_a_write_that_fails_midway_leaves_the_previous_file_intact(tmp_path):
@@ -24,3 +24,17 @@ def test_a_completed_write_replaces_the_file(tmp_path):
     write_text(path, "a")
     write_text(path, "b")
     assert path.read_text() == "b"
+
+
+def test_written_files_honour_the_umask(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        write_text(tmp_path / "a.txt", "a")
+        os.umask(0o077)
+        write_text(tmp_path / "b.txt", "b")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
+    assert (tmp_path / "b.txt").stat().st_mode & 0o777 == 0o600

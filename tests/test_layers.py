@@ -1,0 +1,123 @@
+"""The import graph: no circles, the physics below the application, no private names across modules."""
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("sepjax", "optimize")
+# The physics and numerics; they must not import the application layer.
+PHYSICS = {
+    "sepjax.keys", "sepjax._pytree", "sepjax.geometry", "sepjax.params", "sepjax.hydro",
+    "sepjax.kinematics", "sepjax.added_mass", "sepjax.forces", "sepjax.dynamics",
+    "sepjax.metrics", "sepjax.integrate", "sepjax.trim", "sepjax.batch",
+}  # fmt: skip
+
+
+def modules():
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).glob("*.py")):
+            name = pkg if path.stem == "__init__" else f"{pkg}.{path.stem}"
+            yield name, ast.parse(path.read_text())
+
+
+def imports(tree):
+    """(module, names) of every import, at any depth (lazy imports included)."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield a.name, []
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            yield node.module, [a.name for a in node.names]
+
+
+def graph():
+    mods = dict(modules())
+    edges = {m: set() for m in mods}
+    private = []
+    for m, tree in mods.items():
+        for target, names in imports(tree):
+            for n in names:
+                full = f"{target}.{n}"
+                if full in mods:
+                    edges[m].add(full)
+                elif target in mods:
+                    edges[m].add(target)
+                    if n.startswith("_") and not n.startswith("__"):
+                        private.append(f"{m} imports {target}.{n}")
+            if not names and target in mods:
+                edges[m].add(target)
+        for node in ast.walk(tree):  # module.attribute uses of a private name
+            if (
+                isinstance(node, ast.Attribute)
+                and node.attr.startswith("_")
+                and not node.attr.startswith("__")
+            ):
+                if isinstance(node.value, ast.Name) and node.value.id not in ("self", "cls"):
+                    private.append(f"{m} uses {node.value.id}.{node.attr}")
+    for m in edges:
+        edges[m].discard(m)
+        edges[m] = {e for e in edges[m] if e not in PACKAGES}
+    return edges, private
+
+
+def test_the_import_graph_has_no_circles():
+    edges, _ = graph()
+    state = {}
+    cycles = []
+
+    def visit(m, path):
+        state[m] = "open"
+        for e in sorted(edges[m]):
+            if state.get(e) == "open":
+                cycles.append(" -> ".join([*path[path.index(e) :], e]))
+            elif e not in state:
+                visit(e, [*path, e])
+        state[m] = "done"
+
+    for m in sorted(edges):
+        if m not in state:
+            visit(m, [m])
+    assert not cycles
+
+
+def test_the_physics_never_imports_the_application():
+    edges, _ = graph()
+    bad = {m: sorted(e for e in edges[m] if e not in PHYSICS) for m in PHYSICS if m in edges}
+    assert not {m: e for m, e in bad.items() if e}
+
+
+NAMEDTUPLE_API = ("._replace", "._fields", "._asdict", "._make")
+
+
+def outside_uses():
+    """Private names of sepjax/optimize modules used by the tests, benchmarks and tools."""
+    found = []
+    for folder in ("tests", "benchmarks", "tools"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            tree = ast.parse(path.read_text())
+            aliases = set()
+            for node in ast.walk(tree):
+                if (
+                    isinstance(node, ast.ImportFrom)
+                    and (node.module or "").split(".")[0] in PACKAGES
+                ):
+                    for a in node.names:
+                        if a.name.startswith("_") and not a.name.startswith("__"):
+                            found.append(f"{path.name} imports {node.module}.{a.name}")
+                        aliases.add(a.asname or a.name)
+                elif isinstance(node, ast.Import):
+                    aliases |= {
+                        a.asname or a.name for a in node.names if a.name.split(".")[0] in PACKAGES
+                    }
+            for node in ast.walk(tree):
+                if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                        and node.value.id in aliases and node.attr.startswith("_")
+                        and not node.attr.startswith("__")):  # fmt: skip
+                    found.append(f"{path.name} uses {node.value.id}.{node.attr}")
+    return found
+
+
+def test_no_private_name_is_used_outside_its_module():
+    _, private = graph()
+    private += outside_uses()
+    assert [p for p in private if not p.endswith(NAMEDTUPLE_API)] == []
