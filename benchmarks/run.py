@@ -38,11 +38,12 @@ import numpy as np  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+from optimize import design as dz  # noqa: E402
+from optimize import objective as ob  # noqa: E402
 from sepjax import batch  # noqa: E402
-from sepjax import design as dz  # noqa: E402
-from sepjax import objective as ob  # noqa: E402
+from sepjax.case import prepare  # noqa: E402
 from sepjax.config import Config  # noqa: E402
-from sepjax.integrate import _simulate_jit, initial_state, simulate  # noqa: E402
+from sepjax.integrate import compiled_rollout, initial_state, simulate  # noqa: E402
 from sepjax.metrics import DEFAULT_TEMPERATURE  # noqa: E402
 
 
@@ -58,7 +59,7 @@ def median_time(fn, repeat):
 
 
 def params_for(*overrides):
-    return Config.load(None, list(overrides)).params()[0]
+    return prepare(Config.load(None, list(overrides)))[0]
 
 
 def q_error(y, ref):
@@ -111,11 +112,30 @@ def kernels_per_vector_field(params):
     return len(re.findall(r"= \S+ fusion\(", hlo[hlo.index("ENTRY") :]))
 
 
-def count_transcendentals(params, slots):
-    """exp/log/sin/cos/atan2/sqrt per vector-field evaluation in smooth mode."""
-    uuv = 6  # cos, sin η1; atan2; cos, sin α; sqrt
-    sub = 2 + 4 + 1 + 1  # cos, sin η2; two softplus (exp + log1p); exposed σ; sin(η1 + η2)
-    return uuv + sub + 6 * slots  # three σ per slot and side
+TRANSCENDENTAL = {"exp", "exp2", "log", "log1p", "expm1", "sin", "cos", "tan", "atan2", "sqrt",
+                  "rsqrt", "tanh", "logistic", "pow", "erf"}  # fmt: skip
+
+
+def count_transcendentals(params):
+    """Transcendental element operations per vector-field evaluation (stage 2,
+    thrust on), counted from its jaxpr: each primitive counts its output size."""
+    from jax.extend import core as jex_core
+
+    from sepjax.dynamics import Switches, vector_field
+
+    sw = Switches(jnp.array(False), jnp.array(True), jnp.array(False))
+    closed = jax.make_jaxpr(lambda y: vector_field(0.0, y, (params, sw)))(initial_state(params))
+
+    def count(jaxpr):
+        n = 0
+        for eqn in jaxpr.eqns:
+            if eqn.primitive.name in TRANSCENDENTAL:
+                n += sum(int(np.prod(v.aval.shape)) for v in eqn.outvars)
+            for sub in jex_core.jaxprs_in_params(eqn.params):
+                n += count(sub)
+        return n
+
+    return count(closed.jaxpr)
 
 
 def exp_cost_ns():
@@ -160,7 +180,7 @@ def main():
     # sepjax forward
     tau = tuple(jnp.asarray(v) for v in DEFAULT_TEMPERATURE)
     t0 = time.perf_counter()
-    _simulate_jit.lower(p, tau).compile()
+    compiled_rollout.lower(p, tau).compile()
     res["compile_s"] = time.perf_counter() - t0
     simulate(p), simulate(ph)
     res["forward_s"] = median_time(lambda: simulate(p), rep)
@@ -234,7 +254,7 @@ def main():
     res["diffrax_forward_s"] = res["diffrax_fixed_forward_s"]
 
     # transcendental bound
-    n_tr = count_transcendentals(p, int(p.gaskets.max_count))
+    n_tr = count_transcendentals(p)
     ns = exp_cost_ns()
     res["transcendentals_per_step"] = 4 * n_tr
     res["exp_ns"] = ns

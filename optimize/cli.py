@@ -19,12 +19,16 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from optimize import design as dz
 from optimize import loop, store
-from sepjax import design as dz
+from optimize import objective as ob
 from sepjax import metrics as mx
-from sepjax import objective as ob
-from sepjax.cli import EXIT_USAGE, _out_dir
+from sepjax.case import prepare
+from sepjax.cli import EXIT_USAGE, out_dir
 from sepjax.config import Config, ConfigError, as_run
+from sepjax.files import write_json, write_text
+from sepjax.keys import must
+from sepjax.params import derive
 
 PAPER_STIFFNESS = (2.5e5, 5e5, 1e6)  # §4.2, n = 20
 
@@ -57,7 +61,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _bad(name, value, allowed):
-    raise ConfigError(f"{name} = {value!r}: must be {allowed}")
+    raise ConfigError(must(name, value, allowed))
 
 
 def _check_args(a):
@@ -90,13 +94,13 @@ def parse_design(text: str | None, base) -> dz.Design:
             try:
                 d[key] = float(value)
             except ValueError:
-                raise ConfigError(f"--design {key} = {value!r}: must be a number") from None
+                raise ConfigError(must(f"--design {key}", value, "a number")) from None
     return dz.Design(**d)
 
 
 def _evaluate(a) -> int:
     cfg = Config.load(a.config, a.overrides)
-    base, _ = cfg.params()
+    base, _ = prepare(cfg)
     base = base.replace(gaskets=base.gaskets.replace(count_width=a.count_width))
     smooth = ob.with_mode(base, "smooth")
     d = parse_design(a.design, base)
@@ -136,7 +140,7 @@ def _start(a):
         if not (out / "run.json").is_file() or not (out / "checkpoint.npz").is_file():
             raise ConfigError(f"--resume {out}: no run.json and checkpoint.npz there")
         s = store.read_json(out / "run.json")
-        base, _ = Config.load(out / "config.toml").params()
+        base, _ = prepare(Config.load(out / "config.toml"))
         setup, _ = loop.prepare(base, s["weights"], count_width=s["count_width"], refs=s["refs"])
         pw = s["weights"] if s["pareto"] else None
         state = store.load_checkpoint(out, loop.initial_state(setup), pareto_weights=pw)
@@ -144,15 +148,15 @@ def _start(a):
             s["steps_total"] = a.steps
         return out, s, setup, state
     cfg = Config.load(a.config, a.overrides)
-    base, _ = cfg.params()
-    out = _out_dir(a.out, a.force)
+    base, _ = prepare(cfg)
+    out = out_dir(a.out, a.force)
     weights = np.linspace(0, 1, a.pareto) if a.pareto is not None else [a.weight]
     steps = a.steps or 100
     setup, refs = loop.prepare(base, weights, count_width=a.count_width, temperature=a.temperature)
     out.mkdir(parents=True, exist_ok=True)
     s = _settings(a, weights, refs, steps)
     store.write_toml(out / "config.toml", as_run(base))
-    store.write_json(out / "run.json", s)
+    write_json(out / "run.json", s)
     return out, s, setup, loop.initial_state(setup)
 
 
@@ -210,7 +214,7 @@ def _finish(out, s, setup, state, interrupted, *, plots=True):
         d = r["design"]
         params = dz.apply(setup.hard, dz.Design(d["stiffness"], float(d["count"]), d["spacing"]))
         store.write_toml(out / "best.toml", as_run(params))
-        store.write_json(out / "result.json", r)
+        write_json(out / "result.json", r)
         print(f"best integer design: k_e = {d['stiffness']:.6g} N/m, n = {d['count']}, "
               f"Δl = {d['spacing']:.6g} m; hard-mode J = {r['objective']:.5g} "
               f"(the config's own design scores 1)")  # fmt: skip
@@ -233,8 +237,8 @@ def _write_pareto(out, results, setup, plots):
         d, m = r["design"], r["metrics"]
         w.writerow([repr(v) for v in (r["weight"], r["objective"], r["pitch_term"], r["load_term"],
                     d["stiffness"], d["count"], d["spacing"], m["pitch_sub_deg"], m["peak_load_N"])])  # fmt: skip
-    store.write_text(out / "pareto.csv", buf.getvalue())
-    store.write_json(out / "result.json", {"front": results})
+    write_text(out / "pareto.csv", buf.getvalue())
+    write_json(out / "result.json", {"front": results})
     if plots:
         from optimize import plots as pl
 
@@ -246,10 +250,11 @@ def paper_cases(setup) -> list[dict]:
     """The paper's §4.2 cases (n = 20, evenly spaced) in hard mode."""
     base = setup.hard
     n = 20.0
-    sp = (float(base.tube.length) - 2 * float(base.gaskets.first)) / (n - 1)
+    sp = float(derive(base.replace(gaskets=base.gaskets.replace(count=n)), ["gaskets.spacing"],
+                      concrete=True)["gaskets"].spacing)  # fmt: skip
     k = np.array([PAPER_STIFFNESS])
     obj = jax.tree_util.tree_map(lambda a: a[:1], setup.obj_hard)
-    t = loop._hard_terms(k, np.full_like(k, n), np.full_like(k, sp), base, obj)
+    t = loop.hard_terms(k, np.full_like(k, n), np.full_like(k, sp), base, obj)
     rows = []
     for j, ke in enumerate(PAPER_STIFFNESS):
         m = mx.Metrics(*(np.asarray(v)[0, j] for v in t.metrics))

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sepjax._pytree import pytree_dataclass
-from sepjax.params import check
+from sepjax.keys import check
 
 NAMES = ("stiffness", "count", "spacing")
 
@@ -38,15 +38,19 @@ class Design:
 
 @pytree_dataclass
 class Bounds:
-    """Box of the design search; ``spacing_max`` depends on the count."""
+    """Box of the design search; ``spacing_max`` depends on the count.
 
+    ``first`` (x_1) and ``tube_length`` (L_la) come from the params the
+    design applies to (``for_params``), so they are never stale copies.
+    """
+
+    first: float  # x_1 [m]
+    tube_length: float  # L_la [m]
     stiffness_min: float = 5e4
     stiffness_max: float = 5e6
     count_min: float = 2.0
     count_max: float = 40.0
     spacing_min: float = 0.05
-    first: float = 0.1  # x_1 [m]
-    tube_length: float = 3.4866  # L_la [m]
 
     def __post_init__(self):
         if isinstance(self.stiffness_min, jax.core.Tracer):
@@ -98,11 +102,6 @@ def to_unconstrained(d: Design, b: Bounds):
     s1 = (d.count - b.count_min) / (b.count_max - b.count_min)
     s2 = (d.spacing - b.spacing_min) / (b.spacing_max(d.count) - b.spacing_min)
     return _logit(jnp.stack([s0, s1, s2]))
-
-
-def spacing_fraction(d: Design, b: Bounds):
-    """Where Δl sits in [Δl_min, Δl_max(n)], as a fraction."""
-    return (d.spacing - b.spacing_min) / (b.spacing_max(d.count) - b.spacing_min)
 
 
 def of_params(params) -> Design:

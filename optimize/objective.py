@@ -22,11 +22,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sepjax import design as dz
+from optimize import design as dz
 from sepjax._pytree import pytree_dataclass
 from sepjax.integrate import rollout
+from sepjax.keys import check
 from sepjax.metrics import Metrics
-from sepjax.params import check
 
 DEFAULT_TEMPERATURE = 0.01
 PENALTY = 1e3  # weight of the squared, normalised constraint violations

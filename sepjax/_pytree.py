@@ -1,9 +1,15 @@
 """Frozen dataclasses registered as JAX pytrees.
 
-Fields marked ``static()`` are pytree metadata (part of the compiled
-signature: modes, array sizes); all others are data leaves. Unflattening
-bypasses ``__init__`` so validation in ``__post_init__`` runs only when a
-user constructs an object, never on tracers inside jit or vmap.
+Fields whose metadata says ``static`` are pytree metadata (part of the
+compiled signature: modes, array sizes); all others are data leaves.
+
+Why not ``jax.tree_util.register_dataclass``: its unflatten calls ``__init__``,
+so ``__post_init__`` would run on every rebuild inside JAX. Checked with jax
+0.10: one jit, one tree_map and one vmap over such a class pass tracers,
+``ShapedArray``s, ``BatchTracer``s and concrete arrays through ``__post_init__``.
+Ours converts numbers to float64 and validates ranges there, which must happen
+once, when a user constructs a value; so unflattening here bypasses
+``__init__`` (as equinox does), and the registration is the few lines below.
 """
 
 from __future__ import annotations

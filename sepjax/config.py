@@ -7,6 +7,7 @@ Angles are degrees here and radians inside the code. Errors are
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import tomllib
@@ -15,46 +16,22 @@ from pathlib import Path
 import numpy as np
 
 from sepjax import __version__
-from sepjax.params import UUV, Env, Gaskets, Launch, Params, Sim, Sub, Tube
+from sepjax.keys import BOOL, INT, LIST, NUM, PATH, STR, TRIM, Key, declared, must
+from sepjax.params import SECTIONS, UUV, Env, Gaskets, Launch, Params, Sim, Sub, Tube
 
-NUM, INT, BOOL, STR, LIST, TRIM, PATH = (
-    "number",
-    "integer",
-    "boolean",
-    "string",
-    "list",
-    "trim",
-    "path",
-)
 
-SCHEMA: dict[str, dict[str, str]] = {
-    "env": {"rho": NUM, "g": NUM},
-    "uuv": {
-        "mass": NUM, "inertia": NUM, "volume": NUM, "ref_area": NUM, "ref_length": NUM,
-        "speed": NUM, "pitch": NUM, "alpha": TRIM, "thrust": TRIM, "elevator_moment": TRIM,
-        "cl": LIST, "cd": LIST, "cm": LIST, "cmq": NUM, "added_mass": LIST,
-    },
-    "sub": {
-        "mass": NUM, "inertia": NUM, "radius": NUM, "tail_length": NUM, "head_length": NUM,
-        "crossflow_cd": NUM, "axial_cd": NUM, "nose_lift_slope": NUM, "fin_area": NUM,
-        "fin_lift_slope": NUM, "normal_coefficient_table": PATH, "added_mass": BOOL,
-    },
-    "tube": {"x": NUM, "y": NUM, "radius": NUM, "length": NUM, "flooded": BOOL},
-    "gaskets": {
-        "count": INT, "max_count": INT, "stiffness": NUM, "first": NUM, "spacing": NUM,
-        "preload": NUM,
-    },
-    "launch": {"force": NUM, "duration": NUM, "time": NUM},
-    "sim": {
-        "dt": NUM, "duration": NUM, "save_every": INT, "contact": STR, "eps_compression": NUM,
-        "eps_station": NUM, "quadrature_nodes": INT,
-    },
-    "sepjax": {"version": STR},  # written into every config.toml; informational
-}  # fmt: skip
+def _config_keys(cls) -> dict[str, Key]:
+    """The config keys of one section: its declared fields, then its extra keys."""
+    out = {n: k for n, k in declared(cls) if k.config}
+    return out | getattr(cls, "EXTRA_KEYS", {})
 
-TRIM_KEYS = ("alpha", "thrust", "elevator_moment")
-DEGREES = ("pitch", "alpha")
-DEFAULT_DURATION = 2.0
+
+KEYS: dict[str, dict[str, Key]] = {s: _config_keys(c) for s, c in SECTIONS.items()}
+# written into every config.toml; informational
+KEYS["sepjax"] = {"version": Key(STR, doc="the sepjax version that wrote the file")}
+SCHEMA: dict[str, dict[str, str]] = {s: {n: k.kind for n, k in t.items()} for s, t in KEYS.items()}
+TRIM_KEYS = tuple(n for n, k in KEYS["uuv"].items() if k.kind == TRIM)
+DEGREES = tuple(n for n, k in KEYS["uuv"].items() if k.degrees)
 
 
 class ConfigError(ValueError):
@@ -72,12 +49,12 @@ def _check_type(key: str, kind: str, v):
 
     if kind == NUM and is_num(v):
         if not math.isfinite(v):
-            raise ConfigError(f"{key} = {v}: must be a finite number")
+            raise ConfigError(must(key, v, "a finite number"))
         return float(v)
     if kind == INT and isinstance(v, int) and not isinstance(v, bool):
         return v
     if kind == INT and is_num(v):
-        raise ConfigError(f"{key} = {v!r}: must be an integer")
+        raise ConfigError(must(key, v, "an integer"))
     if kind == BOOL and isinstance(v, bool):
         return v
     if kind in (STR, PATH) and isinstance(v, str):
@@ -86,14 +63,14 @@ def _check_type(key: str, kind: str, v):
         return v if v == "trim" else _check_type(key, NUM, v)
     if kind == LIST and isinstance(v, list):
         if not v or not all(is_num(x) for x in v):
-            raise ConfigError(f"{key} = {v!r}: must be a non-empty list of numbers")
+            raise ConfigError(must(key, v, "a non-empty list of numbers"))
         if not all(math.isfinite(x) for x in v):
-            raise ConfigError(f"{key} = {v!r}: must hold finite numbers")
+            raise ConfigError(must(key, v, "a list of finite numbers"))
         return [float(x) for x in v]
     want = {NUM: "a number", INT: "an integer", BOOL: "true or false", STR: "a string",
             PATH: "a file path (string)", LIST: "a list of numbers",
             TRIM: "a number or \"trim\""}[kind]  # fmt: skip
-    raise ConfigError(f"{key} = {v!r}: must be {want}")
+    raise ConfigError(must(key, v, want))
 
 
 def validate_tree(tree: dict) -> dict:
@@ -181,15 +158,10 @@ class Config:
     def needs_trim(self) -> bool:
         return self.get("uuv", "thrust", "trim") == "trim"
 
-    def params(self, *, relaxed_count: bool = False):
-        """Build ``Params`` (solving the trim when asked); returns (params, trim or None)."""
-        from sepjax import trim as trim_mod
-
+    def build(self, *, relaxed_count: bool = False):
+        """The ``Params`` of these keys, untrimmed (``sepjax.case.prepare`` trims them)."""
         try:
-            params = self._build(relaxed_count)
-            if not self.needs_trim:
-                return params, None
-            return trim_mod.apply(params)
+            return self._build(relaxed_count)
         except ConfigError:
             raise
         except ValueError as e:
@@ -220,11 +192,11 @@ class Config:
                 uuv[k] = tuple(uuv[k])
         sim = v["sim"]
         dt = sim.get("dt", Sim.dt)
-        duration = sim.pop("duration", DEFAULT_DURATION)
-        if not duration > 0:
-            raise ConfigError(f"sim.duration = {duration!r}: must be > 0 s")
-        if not dt > 0:
-            raise ConfigError(f"sim.dt = {dt!r}: must be > 0 s")
+        duration = sim.pop("duration", Sim.DEFAULT_DURATION)
+        for name, value in (("duration", duration), ("dt", dt)):
+            r = KEYS["sim"][name]
+            if not r.range.holds(value):
+                raise ConfigError(must(f"sim.{name}", value, r.range.describe(r.unit)))
         sim["n_steps"] = max(1, int(round(duration / dt)))
         g = v["gaskets"]
         if "count" in g:
@@ -236,47 +208,67 @@ class Config:
         )  # fmt: skip
 
 
-def as_run(params, trim=None) -> dict:
+def _written(k: Key, v):
+    """A parameter value as the config file holds it."""
+    if k.kind == LIST:
+        return [float(c) for c in np.asarray(v)]
+    if k.kind in (BOOL, STR, PATH):
+        return {BOOL: bool, STR: str, PATH: str}[k.kind](v)
+    x = float(np.asarray(v))
+    if k.kind == INT:
+        return int(round(x))
+    return math.degrees(x) if k.degrees else x
+
+
+def as_run(params) -> dict:
     """Every key of the configuration as run, derived values and trim included."""
+    out = {"sepjax": {"version": __version__}}
+    for section, table in KEYS.items():
+        if section == "sepjax":
+            continue
+        obj = getattr(params, section)
+        values = {name: getattr(obj, name) for name in table}
+        out[section] = {n: _written(table[n], v) for n, v in values.items() if v is not None}
+    return out
 
-    def num(x):
-        return float(np.asarray(x))
 
-    u, s, t, g, la, sim, e = (params.uuv, params.sub, params.tube, params.gaskets,
-                              params.launch, params.sim, params.env)  # fmt: skip
-    return {
-        "sepjax": {"version": __version__},
-        "env": {"rho": num(e.rho), "g": num(e.g)},
-        "uuv": {
-            "mass": num(u.mass), "inertia": num(u.inertia), "volume": num(u.volume),
-            "ref_area": num(u.ref_area), "ref_length": num(u.ref_length), "speed": num(u.speed),
-            "pitch": math.degrees(num(u.pitch)), "alpha": math.degrees(num(u.alpha)),
-            "thrust": num(u.thrust), "elevator_moment": num(u.elevator_moment),
-            "cl": [float(c) for c in u.cl], "cd": [float(c) for c in u.cd],
-            "cm": [float(c) for c in u.cm], "cmq": num(u.cmq),
-            "added_mass": [float(c) for c in u.added_mass],
-        },
-        "sub": {
-            "mass": num(s.mass), "inertia": num(s.inertia), "radius": num(s.radius),
-            "tail_length": num(s.tail_length), "head_length": num(s.head_length),
-            "crossflow_cd": num(s.crossflow_cd), "axial_cd": num(s.axial_cd),
-            "nose_lift_slope": num(s.nose_lift_slope), "fin_area": num(s.fin_area),
-            "fin_lift_slope": num(s.fin_lift_slope),
-            "added_mass": bool(s.added_mass),
-            # an absolute path, so the written config finds the table from anywhere
-            **({"normal_coefficient_table": s.cn_table.source} if s.cn_table is not None else {}),
-        },
-        "tube": {"x": num(t.x), "y": num(t.y), "radius": num(t.radius), "length": num(t.length),
-                 "flooded": bool(t.flooded)},
-        "gaskets": {
-            "count": int(round(num(g.count))), "max_count": int(g.max_count),
-            "stiffness": num(g.stiffness), "first": num(g.first), "spacing": num(g.spacing),
-            "preload": num(g.preload),
-        },
-        "launch": {"force": num(la.force), "duration": num(la.duration), "time": num(la.time)},
-        "sim": {
-            "dt": num(sim.dt), "duration": num(sim.duration), "save_every": int(sim.save_every),
-            "contact": sim.contact, "eps_compression": num(sim.eps_compression),
-            "eps_station": num(sim.eps_station), "quadrature_nodes": int(sim.quadrature_nodes),
-        },
-    }  # fmt: skip
+def parameter_table() -> str:
+    """The README's parameter tables (markdown), one per section, from the declarations."""
+    lines = []
+    for section, table in KEYS.items():
+        if section == "sepjax":
+            continue
+        cls = SECTIONS[section]
+        lines += [f"### `[{section}]` — {cls.TITLE}", "| key | meaning | unit | default | source |",
+                  "|---|---|---|---|---|"]  # fmt: skip
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for name, k in table.items():
+            if k.derived:
+                default = f"derived: {k.derived}"
+            elif k.kind == TRIM:
+                default = '`"trim"`'
+            elif name in fields:
+                f = fields[name]
+                raw = f.default
+                default = _shown_default(k, raw)
+            elif section == "sim" and name == "duration":
+                default = f"{Sim.DEFAULT_DURATION:g}"
+            else:
+                default = "none"
+            unit = k.unit.replace("^2", "²").replace("^3", "³")
+            lines.append(f"| `{name}` | {k.doc} | {unit} | {default} | {k.source or '—'} |")
+        lines.append("")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _shown_default(k: Key, raw) -> str:
+    if k.kind == STR:
+        return f'`"{raw}"`'
+    if k.kind == BOOL:
+        return "true" if raw else "false"
+    if k.kind == LIST:
+        return "[" + ", ".join(f"{float(c):g}" for c in raw) + "]"
+    if raw is None:
+        return "none"
+    v = math.degrees(raw) if k.degrees else raw
+    return f"{float(v):g}"

@@ -15,9 +15,26 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sepjax._pytree import pytree_dataclass, static
+from sepjax._pytree import pytree_dataclass
+from sepjax.keys import (
+    BOOL,
+    INT,
+    LIST,
+    NONNEGATIVE,
+    PATH,
+    POSITIVE,
+    STR,
+    TRIM,
+    Key,
+    Range,
+    check,
+    key,
+    show,
+    validate_fields,
+)
 
 CONTACT_MODES = ("smooth", "hard")
+CALIBRATED = "calibrated (`sepjax calibrate calibration/paper.toml`)"
 
 
 def _is_concrete(v) -> bool:
@@ -28,70 +45,39 @@ def _f64(v):
     return np.asarray(v, dtype=np.float64) if _is_concrete(v) else v
 
 
-def check(key: str, value, ok: bool, allowed: str) -> None:
-    """Raise ``ValueError('key = value: must be allowed')`` unless ``ok``."""
-    if not ok:
-        raise ValueError(f"{key} = {_show(value)}: must be {allowed}")
-
-
-def _show(value) -> str:
-    a = np.asarray(value)
-    if a.ndim == 0:
-        return repr(a.item())
-    return repr(a.tolist())
-
-
-def _finite(key, v):
-    if v is None:  # a derived default, resolved by Params
-        return
-    check(key, v, bool(np.all(np.isfinite(v))), "a finite number")
-
-
-def _positive(obj, section, *names, unit=""):
-    for n in names:
-        v = getattr(obj, n)
-        _finite(f"{section}.{n}", v)
-        check(f"{section}.{n}", v, v is None or bool(np.all(v > 0)), f"> 0{unit}")
-
-
-def _nonnegative(obj, section, *names, unit=""):
-    for n in names:
-        v = getattr(obj, n)
-        _finite(f"{section}.{n}", v)
-        check(f"{section}.{n}", v, v is None or bool(np.all(v >= 0)), f">= 0{unit}")
-
-
-def _finite_fields(obj, section, *names):
-    for n in names:
-        _finite(f"{section}.{n}", getattr(obj, n))
-
-
 class _Leaves:
-    """Converts every data field to a float64 array and validates concrete values."""
+    """Converts every data field to a float64 array and validates concrete values:
+    the declared ranges (``keys.validate_fields``), then the class's own ``checks``."""
+
+    SECTION = ""
 
     def __post_init__(self):
+        static = {f.name for f in dataclasses.fields(self) if f.metadata.get("static")}
         for name, v in vars(self).items():
-            if name in getattr(self, "_static_names", ()):
+            if name in static:
                 continue
             if isinstance(v, (int, float, np.ndarray, list, tuple)) and not isinstance(v, bool):
                 object.__setattr__(self, name, _f64(v))
         if _is_concrete([getattr(self, n) for n in vars(self)]):
             self.validate()
 
-    def validate(self):  # pragma: no cover - overridden
-        pass
+    def validate(self):
+        validate_fields(self, self.SECTION)
+        self.checks()
+
+    def checks(self):
+        """Checks beyond the declared ranges (none by default)."""
 
 
 @pytree_dataclass
 class Env(_Leaves):
     """Environment: water density ρ [kg/m³] and gravity g [m/s²]."""
 
-    rho: float = 1025.0
-    g: float = 9.81
-
-    def validate(self):
-        _nonnegative(self, "env", "rho", unit=" kg/m^3")
-        _nonnegative(self, "env", "g", unit=" m/s^2")
+    SECTION = "env"
+    TITLE = "the water"
+    rho: float = key(1025.0, "kg/m^3", range=NONNEGATIVE, doc="water density",
+                     source="assumed (sea water)")  # fmt: skip
+    g: float = key(9.81, "m/s^2", range=NONNEGATIVE, doc="gravity", source="assumed")
 
 
 @pytree_dataclass
@@ -99,48 +85,49 @@ class UUV(_Leaves):
     """The carrier vehicle. Angles [rad], forces [N], moments [N m].
 
     ``cl``, ``cd``, ``cm`` are ascending polynomial coefficients in α [rad];
-    ``added_mass`` is (X_u̇, Z_ẇ, M_q̇) [kg, kg, kg m²].
+    ``added_mass`` is (X_u̇, Z_ẇ, M_q̇) [kg, kg, kg m²]. The trim
+    (sepjax.trim.apply, or "trim" in a config) sets alpha, thrust and
+    elevator_moment; a bare ``UUV()`` is untrimmed.
     """
 
-    mass: float = 5975.0
-    inertia: float = 9497.4
-    volume: float | None = None  # derived: neutral composite (MODEL.md §2)
-    ref_area: float = 1.131
-    ref_length: float = 6.0
-    speed: float = 1.238255
-    pitch: float = math.radians(10.0)
-    alpha: float = 0.0
-    thrust: float = 40.42
-    elevator_moment: float = 4470.44
-    cl: tuple = (0.0, 1.9)
-    cd: tuple = (0.04547989, 0.0, 1.5)
-    cm: tuple = (0.0, 1.2)
-    cmq: float = -0.1
-    added_mass: tuple = (360.0, 3500.0, 22900.0)
-
-    def validate(self):
-        _positive(self, "uuv", "mass", unit=" kg")
-        _positive(self, "uuv", "inertia", unit=" kg m^2")
-        _positive(self, "uuv", "ref_area", unit=" m^2")
-        _positive(self, "uuv", "ref_length", unit=" m")
-        _nonnegative(self, "uuv", "volume", unit=" m^3")
-        _nonnegative(self, "uuv", "speed", unit=" m/s")
-        _finite_fields(self, "uuv", "alpha", "thrust", "elevator_moment", "cmq")
-        check(
-            "uuv.pitch",
-            np.degrees(self.pitch),
-            bool(np.all(np.abs(self.pitch) < np.pi / 2)),
-            "in (-90, 90) deg",
-        )
-        for n in ("cl", "cd", "cm"):
-            v = getattr(self, n)
-            check(f"uuv.{n}", v, v.ndim >= 1 and v.shape[-1] >= 1, "a non-empty list of numbers")
-            _finite(f"uuv.{n}", v)
-        am = self.added_mass
-        check("uuv.added_mass", am, am.shape[-1:] == (3,), "three numbers [X_udot, Z_wdot, M_qdot]")
-        _finite("uuv.added_mass", am)
-        check("uuv.added_mass", am, bool(np.all(am >= 0)),
-              "three numbers >= 0 (the mass and inertia of the water carried along)")  # fmt: skip
+    SECTION = "uuv"
+    TITLE = "the carrier vehicle"
+    mass: float = key(5975.0, "kg", range=POSITIVE, doc="mass", source="paper, Table 2")
+    inertia: float = key(9497.4, "kg m^2", range=POSITIVE, doc="pitch inertia",
+                         source="paper, Table 2")  # fmt: skip
+    volume: float | None = key(
+        None, "m^3", range=NONNEGATIVE, doc="displaced volume", source="assumed",
+        derived="the UUV with its sub-vehicle is neutrally buoyant before the launch, "
+        "(m_u + m_s)/ρ − V_s (flooded tube) or (m_u + m_s)/ρ (dry tube); 0 when ρ = 0",
+    )  # fmt: skip
+    ref_area: float = key(1.131, "m^2", range=POSITIVE, doc="reference area of the coefficients",
+                          source="assumed (a 1.2 m × 6 m hull)")  # fmt: skip
+    ref_length: float = key(6.0, "m", range=POSITIVE, doc="reference length of the coefficients",
+                            source="assumed (a 1.2 m × 6 m hull)")  # fmt: skip
+    speed: float = key(1.238255, "m/s", range=NONNEGATIVE, doc="forward speed U0",
+                       source=CALIBRATED)  # fmt: skip
+    pitch: float = key(math.radians(10.0), "deg", degrees=True, range=Range(-90, 90, True, True),
+                       doc="initial pitch η10", source="paper, Table 2")  # fmt: skip
+    alpha: float = key(0.0, "deg", kind=TRIM, degrees=True, doc="angle of attack at t = 0",
+                       source="trim")  # fmt: skip
+    thrust: float = key(0.0, "N", kind=TRIM, doc="engine thrust at t = 0",
+                        source="trim (Table 2's T0 = 40.42 N)")  # fmt: skip
+    elevator_moment: float = key(0.0, "N m", kind=TRIM, doc="elevator moment at t = 0",
+                                 source="trim (Table 2's M_δe0 = 4470.44 N m)")  # fmt: skip
+    cl: tuple = key((0.0, 1.9), kind=LIST, doc="lift coefficient: polynomial in α [rad], "
+                    "lowest power first", source="assumed")  # fmt: skip
+    cd: tuple = key((0.04547989, 0.0, 1.5), kind=LIST, doc="drag coefficient: polynomial in α "
+                    "[rad], lowest power first",
+                    source="assumed; cd[0] calibrated (held so that the trim needs Table 2's T0)")  # fmt: skip
+    cm: tuple = key((0.0, 1.2), kind=LIST, doc="pitch-moment coefficient: polynomial in α [rad], "
+                    "lowest power first", source="assumed")  # fmt: skip
+    cmq: float = key(-0.1, doc="pitch damping coefficient, M_q = ½ ρ V S l² C_mq q",
+                     source=CALIBRATED)  # fmt: skip
+    added_mass: tuple = key(
+        (360.0, 3500.0, 22900.0), kind=LIST, length=3, range=NONNEGATIVE,
+        doc="[X_udot, Z_wdot, M_qdot] [kg, kg, kg m^2], the water carried along by the hull",
+        source="X_u̇ assumed (slender-hull estimate); Z_ẇ, M_q̇ " + CALIBRATED,
+    )  # fmt: skip
 
 
 @pytree_dataclass
@@ -151,49 +138,66 @@ class Sub(_Leaves):
     sectional normal force by the tabulated c_n(α) (MODEL.md §4.6).
     """
 
-    mass: float = 1195.0
-    inertia: float = 2050.0
-    radius: float = 0.304642
-    tail_length: float = 0.8866
-    head_length: float = 1.94
-    crossflow_cd: float = 1.2
-    axial_cd: float = 0.3
-    nose_lift_slope: float = 2.4
-    fin_area: float = 0.0
-    fin_lift_slope: float = 3.0
-    cn_table: object = None  # hydro.CnTable replacing the cross-flow law, or None
-    added_mass: bool = static(True)
+    SECTION = "sub"
+    TITLE = "the sub-vehicle, a cylinder"
+    mass: float = key(1195.0, "kg", range=POSITIVE, doc="mass", source="paper, Table 2")
+    inertia: float = key(2050.0, "kg m^2", range=POSITIVE, doc="pitch inertia",
+                         source="paper, Table 2")  # fmt: skip
+    radius: float = key(0.304642, "m", range=POSITIVE, doc="radius R_s", source=CALIBRATED)
+    tail_length: float = key(0.8866, "m", range=POSITIVE, doc="centroid to tail; the tail sits "
+                             "on the tube bottom before launch",
+                             source="paper (Table 2's x_s0)")  # fmt: skip
+    head_length: float = key(1.94, "m", range=POSITIVE, doc="centroid to head", source=CALIBRATED)
+    crossflow_cd: float = key(1.2, range=NONNEGATIVE, doc="cross-flow drag coefficient η·C_dc "
+                              "of the exposed length", source=CALIBRATED)  # fmt: skip
+    axial_cd: float = key(0.3, range=NONNEGATIVE, doc="nose drag coefficient on π R_s²",
+                          source="assumed")  # fmt: skip
+    nose_lift_slope: float = key(2.4, "1/rad", range=NONNEGATIVE, doc="C_Nα of the "
+                                 "potential-flow nose lift on π R_s²; slender-body theory gives 2",
+                                 source=CALIBRATED)  # fmt: skip
+    fin_area: float = key(0.0, "m^2", range=NONNEGATIVE, doc="fin planform area at the tail, "
+                          "acting once the tail is out",
+                          source="assumed (the paper states no fins)")  # fmt: skip
+    fin_lift_slope: float = key(3.0, "1/rad", range=NONNEGATIVE, doc="fin lift slope",
+                                source="assumed (the paper states no fins)")  # fmt: skip
+    cn_table: object = key(None, kind=PATH, config=False, doc="a hydro.CnTable, or None")
+    added_mass: bool = key(True, kind=BOOL, static=True, doc="lateral added mass ρ π R_s² per "
+                           "unit exposed length", source="assumed")  # fmt: skip
 
-    _static_names = ("added_mass",)
+    # Config keys that are not fields: how they map is written in config.py.
+    EXTRA_KEYS = {
+        "normal_coefficient_table": Key(
+            PATH, doc="CSV of c_n(α) (columns `alpha_deg`, `cn`) replacing the cross-flow "
+            "term; relative to the config file", source="—"),
+    }  # fmt: skip
+
+    @property
+    def normal_coefficient_table(self):
+        """The CSV path of ``cn_table`` (absolute), or None."""
+        return None if self.cn_table is None else self.cn_table.source
 
     @property
     def volume(self):
         """Displaced volume π R_s² (l_s1 + l_s2) [m³]."""
         return math.pi * self.radius**2 * (self.tail_length + self.head_length)
 
-    def validate(self):
-        _positive(self, "sub", "mass", unit=" kg")
-        _positive(self, "sub", "inertia", unit=" kg m^2")
-        _positive(self, "sub", "radius", "tail_length", "head_length", unit=" m")
-        _nonnegative(self, "sub", "crossflow_cd", "axial_cd", "nose_lift_slope", "fin_lift_slope")
-        _nonnegative(self, "sub", "fin_area", unit=" m^2")
-
 
 @pytree_dataclass
 class Tube(_Leaves):
     """The launch tube: bottom centre at (x, y) in the UUV frame B [m]."""
 
-    x: float = 1.1652655
-    y: float = -0.5
-    radius: float = 0.324642
-    length: float | None = None  # derived: l_s1 + l_s2
-    flooded: bool = static(True)
-
-    _static_names = ("flooded",)
-
-    def validate(self):
-        _finite_fields(self, "tube", "x", "y")
-        _positive(self, "tube", "radius", "length", unit=" m")
+    SECTION = "tube"
+    TITLE = "the launch tube, fixed in the UUV"
+    x: float = key(1.1652655, "m", doc="bottom centre, forward in the UUV frame",
+                   source="calibrated (held so that the trim needs Table 2's M_δe0)")  # fmt: skip
+    y: float = key(-0.5, "m", doc="bottom centre, up in the UUV frame", source="assumed")
+    radius: float = key(0.324642, "m", range=POSITIVE, doc="R_la; must exceed sub.radius",
+                        source="assumed: sub.radius + 20 mm")  # fmt: skip
+    length: float | None = key(None, "m", range=POSITIVE, doc="L_la", source="assumed",
+                               derived="tail_length + head_length (nose flush with the exit)")  # fmt: skip
+    flooded: bool = key(True, kind=BOOL, static=True, doc="water in the tube: the sub-vehicle is "
+                        "buoyant on its whole volume; false gives buoyancy on the exposed length "
+                        "only (the paper's eq. 45)", source="assumed")  # fmt: skip
 
 
 @pytree_dataclass
@@ -205,37 +209,32 @@ class Gaskets(_Leaves):
     (MODEL.md §8). Stiffness k_e [N/m], preload δ0 [m].
     """
 
-    stiffness: float = 5.0e5
-    count: float = 20.0
-    first: float = 0.1
-    spacing: float | None = None  # derived: (L_la − 2 x_1)/(n − 1)
-    preload: float = 0.0005
-    count_width: float = 0.25
-    max_count: int = static(40)
-    relaxed: bool = static(False)
+    SECTION = "gaskets"
+    TITLE = "identical gaskets on both walls at x_i = first + (i − 1)·spacing"
+    stiffness: float = key(5.0e5, "N/m", range=POSITIVE, doc="k_e", source="paper, §4.2")
+    count: float = key(20.0, kind=INT, range=Range(2.0), doc="n, an integer",
+                       source="paper, §4.2")  # fmt: skip
+    first: float = key(0.1, "m", range=NONNEGATIVE, doc="height of the first gasket above the "
+                       "tube bottom", source="assumed")  # fmt: skip
+    spacing: float | None = key(None, "m", range=POSITIVE, doc="Δl; every gasket must sit inside "
+                                "the tube", source="paper (evenly spread, §4.3)",
+                                derived="(length − 2·first)/(count − 1)")  # fmt: skip
+    preload: float = key(0.0005, "m", range=NONNEGATIVE, doc="initial compression δ0; natural "
+                         "length = tube.radius − sub.radius + preload",
+                         source="paper, §4.2")  # fmt: skip
+    count_width: float = key(0.25, range=POSITIVE, config=False,
+                             doc="width of the relaxed count's slot weights")  # fmt: skip
+    max_count: int = key(40, kind=INT, static=True, doc="slots every layout is padded to, so "
+                         "one compiled program serves every count", source="—")  # fmt: skip
+    relaxed: bool = key(False, kind=BOOL, static=True, config=False,
+                        doc="smooth slot weights for a fractional count")  # fmt: skip
 
-    _static_names = ("max_count", "relaxed")
-
-    def validate(self):
-        _positive(self, "gaskets", "stiffness", unit=" N/m")
-        _positive(self, "gaskets", "spacing", unit=" m")
-        _positive(self, "gaskets", "count_width")
-        _nonnegative(self, "gaskets", "first", "preload", unit=" m")
-        check(
-            "gaskets.max_count",
-            self.max_count,
-            isinstance(self.max_count, int) and self.max_count >= 2,
-            "an integer >= 2",
-        )
+    def checks(self):
+        check("gaskets.max_count", self.max_count,
+              isinstance(self.max_count, int) and self.max_count >= 2, "an integer >= 2")  # fmt: skip
         n = self.count
-        _finite("gaskets.count", n)
-        check("gaskets.count", n, bool(np.all(n >= 2)), ">= 2")
-        check(
-            "gaskets.count",
-            n,
-            bool(np.all(n <= self.max_count)),
-            f"<= gaskets.max_count = {self.max_count}",
-        )
+        check("gaskets.count", n, bool(np.all(n <= self.max_count)),
+              f"<= gaskets.max_count = {self.max_count}")  # fmt: skip
         if not self.relaxed:
             check("gaskets.count", n, bool(np.all(n == np.round(n))), "an integer")
 
@@ -244,14 +243,12 @@ class Gaskets(_Leaves):
 class Launch(_Leaves):
     """Launch thrust f [N] acting for ``duration`` t_h [s] from ``time`` t_0 [s]."""
 
-    force: float = 145600.0
-    duration: float = 0.06
-    time: float = 0.5
-
-    def validate(self):
-        _nonnegative(self, "launch", "force", unit=" N")
-        _positive(self, "launch", "duration", unit=" s")
-        _nonnegative(self, "launch", "time", unit=" s")
+    SECTION = "launch"
+    TITLE = "the launch thrust"
+    force: float = key(145600.0, "N", range=NONNEGATIVE, doc="launch thrust f along the "
+                       "sub-vehicle axis at its tail", source="paper, Table 2")  # fmt: skip
+    duration: float = key(0.06, "s", range=POSITIVE, doc="t_h", source="paper, Table 2")
+    time: float = key(0.5, "s", range=NONNEGATIVE, doc="t_0, end of stage 1", source="assumed")
 
 
 @pytree_dataclass
@@ -262,53 +259,47 @@ class Sim(_Leaves):
     static: they fix the compiled program's shapes and branches.
     """
 
-    dt: float = 1e-4
-    eps_compression: float = 1e-5
-    eps_station: float = 5e-3
-    n_steps: int = static(20000)
-    save_every: int = static(10)
-    contact: str = static("smooth")
-    quadrature_nodes: int = static(16)
+    SECTION = "sim"
+    TITLE = "integration"
+    dt: float = key(1e-4, "s", range=POSITIVE, doc="RK4 step", source="—")
+    eps_compression: float = key(1e-5, "m", range=POSITIVE, doc="smooth-mode width of the "
+                                 "compression switch", source="—")  # fmt: skip
+    eps_station: float = key(5e-3, "m", range=POSITIVE, doc="smooth-mode width of the body-end "
+                             "switches", source="—")  # fmt: skip
+    n_steps: int = key(20000, kind=INT, static=True, config=False,
+                       doc="RK4 steps: sim.duration / sim.dt")  # fmt: skip
+    save_every: int = key(10, kind=INT, static=True, doc="steps between saved samples; must "
+                          "divide the step count", source="—")  # fmt: skip
+    contact: str = key("smooth", kind=STR, static=True, doc='`"smooth"` or `"hard"`', source="—")
+    quadrature_nodes: int = key(16, kind=INT, static=True, doc="Gauss–Legendre nodes over the "
+                                "exposed length", source="—")  # fmt: skip
 
-    _static_names = ("n_steps", "save_every", "contact", "quadrature_nodes")
+    EXTRA_KEYS = {"duration": Key(unit="s", range=POSITIVE, doc="simulated time", source="—")}
+    DEFAULT_DURATION = 2.0
 
     @property
     def duration(self):
         """Simulated time n_steps · dt [s]."""
         return self.n_steps * self.dt
 
-    def validate(self):
-        _positive(self, "sim", "dt", unit=" s")
-        _positive(self, "sim", "eps_compression", "eps_station", unit=" m")
-        check(
-            "sim.duration",
-            self.n_steps,
-            isinstance(self.n_steps, int) and self.n_steps >= 1,
-            "at least one step of sim.dt",
-        )
-        check(
-            "sim.save_every",
-            self.save_every,
-            isinstance(self.save_every, int) and self.save_every >= 1,
-            "an integer >= 1",
-        )
-        check(
-            "sim.save_every",
-            self.save_every,
-            self.n_steps % self.save_every == 0,
-            f"a divisor of the step count {self.n_steps}",
-        )
+    def checks(self):
+        check("sim.duration", self.n_steps,
+              isinstance(self.n_steps, int) and self.n_steps >= 1, "at least one step of sim.dt")  # fmt: skip
+        check("sim.save_every", self.save_every,
+              isinstance(self.save_every, int) and self.save_every >= 1, "an integer >= 1")  # fmt: skip
+        check("sim.save_every", self.save_every, self.n_steps % self.save_every == 0,
+              f"a divisor of the step count {self.n_steps}")  # fmt: skip
         check("sim.contact", self.contact, self.contact in CONTACT_MODES, "'smooth' or 'hard'")
-        check(
-            "sim.quadrature_nodes",
-            self.quadrature_nodes,
-            isinstance(self.quadrature_nodes, int) and 1 <= self.quadrature_nodes <= 128,
-            "an integer in [1, 128]",
-        )
+        check("sim.quadrature_nodes", self.quadrature_nodes,
+              isinstance(self.quadrature_nodes, int) and 1 <= self.quadrature_nodes <= 128,
+              "an integer in [1, 128]")  # fmt: skip
 
     @property
     def smooth(self) -> bool:
         return self.contact == "smooth"
+
+
+SECTIONS = {c.SECTION: c for c in (Env, UUV, Sub, Tube, Gaskets, Launch, Sim)}
 
 
 # RK4 is stable on the imaginary axis for |λ dt| ≤ 2√2 (an undamped oscillator).
@@ -406,7 +397,7 @@ class Params:
             "gaskets.first",
             g.first,
             bool(np.all(g.first < self.tube.length)),
-            f"< tube.length = {_show(self.tube.length)} m (the first gasket sits inside the tube)",
+            f"< tube.length = {show(self.tube.length)} m (the first gasket sits inside the tube)",
         )
         rest = [k for k in missing if k != "tube.length"]
         for section, value in derive(self, rest, concrete=True).items():
@@ -418,21 +409,21 @@ class Params:
             "sub.radius",
             s.radius,
             bool(np.all(s.radius < t.radius)),
-            f"< tube.radius = {_show(t.radius)} m",
+            f"< tube.radius = {show(t.radius)} m",
         )
         check(
             "tube.length",
             t.length,
             bool(np.all(t.length > s.tail_length)),
-            f"> sub.tail_length = {_show(s.tail_length)} m (the locked sub-vehicle sits inside)",
+            f"> sub.tail_length = {show(s.tail_length)} m (the locked sub-vehicle sits inside)",
         )
         gap = t.radius - s.radius
         check(
             "gaskets.preload",
             g.preload,
             bool(np.all(g.preload < t.radius)),
-            f"< tube.radius = {_show(t.radius)} m so the gasket keeps a length "
-            f"(natural length = tube.radius - sub.radius + preload, clearance {_show(gap)} m)",
+            f"< tube.radius = {show(t.radius)} m so the gasket keeps a length "
+            f"(natural length = tube.radius - sub.radius + preload, clearance {show(gap)} m)",
         )
         # The n-th gasket (MODEL.md §8); a relaxed count puts it at x_1 + (n − 1) Δl.
         n_last = g.count if g.relaxed else np.ceil(g.count)
@@ -442,7 +433,7 @@ class Params:
             g.spacing,
             bool(np.all(last <= t.length + 1e-12)),
             "small enough that every gasket sits inside the tube: gaskets.first + "
-            f"(count - 1) * spacing = {_show(last)} m must be <= tube.length = {_show(t.length)} m",
+            f"(count - 1) * spacing = {show(last)} m must be <= tube.length = {show(t.length)} m",
         )
         check(
             "launch.time",

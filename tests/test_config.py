@@ -6,15 +6,16 @@ import numpy as np
 import pytest
 import tomli_w
 
+from sepjax.case import prepare
 from sepjax.config import Config, ConfigError, as_run, parse_override
 
 
 def error(*overrides, text=None):
     with pytest.raises(ConfigError) as e:
         if text is not None:
-            Config(tomllib.loads(text)).params()
+            prepare(Config(tomllib.loads(text)))
         else:
-            Config.load(None, list(overrides)).params()
+            prepare(Config.load(None, list(overrides)))
     msg = str(e.value)
     assert "\n" not in msg
     return msg
@@ -56,7 +57,7 @@ def error(*overrides, text=None):
         ("launch.time=-0.1", "launch.time = -0.1: must be >= 0 s"),
         ("launch.duration=0", "launch.duration = 0.0: must be > 0 s"),
         ('uuv.cd=["a"]', "uuv.cd = ['a']: must be a non-empty list of numbers"),
-        ("uuv.cm=[1, nan]", "uuv.cm = [1, nan]: must hold finite numbers"),
+        ("uuv.cm=[1, nan]", "uuv.cm = [1.0, nan]: must be a list of finite numbers"),
         ("sim.save_every=0", "sim.save_every = 0: must be an integer >= 1"),
         ("gaskets.max_count=1", "gaskets.max_count = 1: must be an integer >= 2"),
     ],
@@ -76,21 +77,54 @@ def test_override_values_are_toml_else_strings():
 
 
 def test_derived_defaults_follow_the_other_values():
-    p, _ = Config.load(None, ["gaskets.count=10", "sub.head_length=2.0"]).params()
+    p, _ = prepare(Config.load(None, ["gaskets.count=10", "sub.head_length=2.0"]))
     assert float(p.tube.length) == pytest.approx(0.8866 + 2.0)
     assert float(p.gaskets.spacing) == pytest.approx((0.8866 + 2.0 - 0.2) / 9)
-    dry, _ = Config.load(None, ["tube.flooded=false"]).params()
+    dry, _ = prepare(Config.load(None, ["tube.flooded=false"]))
     assert float(dry.uuv.volume) == pytest.approx((5975 + 1195) / 1025)
 
 
 def test_config_as_run_reloads_to_the_same_parameters(tmp_path):
-    p, trim = Config.load(None, ["gaskets.count=14", "uuv.speed=1.5"]).params()
+    p, trim = prepare(Config.load(None, ["gaskets.count=14", "uuv.speed=1.5"]))
     path = tmp_path / "config.toml"
-    path.write_text(tomli_w.dumps(as_run(p, trim)))
-    q, again = Config.load(path).params()
+    path.write_text(tomli_w.dumps(as_run(p)))
+    q, again = prepare(Config.load(path))
     assert again is None  # the trim was written as numbers
     import jax
 
     # Angles travel in degrees, so they may come back one rounding (1e-16) apart.
     for a, b in zip(jax.tree_util.tree_leaves(p), jax.tree_util.tree_leaves(q)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-15, atol=1e-30)
+
+
+def test_schema_validation_and_as_run_come_from_one_declaration_per_key():
+    import dataclasses
+
+    from sepjax.config import KEYS, SCHEMA
+    from sepjax.params import SECTIONS
+
+    for section, cls in SECTIONS.items():
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        config_fields = [n for n, f in fields.items() if f.metadata["key"].config]
+        # every declared config field is a config key of that kind, and nothing else is
+        assert list(SCHEMA[section])[: len(config_fields)] == config_fields
+        extra = set(SCHEMA[section]) - set(config_fields)
+        assert extra == set(getattr(cls, "EXTRA_KEYS", {}))
+    written = as_run(prepare(Config.load(None))[0])
+    assert {s: set(t) for s, t in written.items()} == {
+        s: set(t) - {"normal_coefficient_table"} for s, t in SCHEMA.items()
+    }
+    # a range declared once gives the message
+    k = KEYS["uuv"]["pitch"]
+    assert error("uuv.pitch=95") == f"uuv.pitch = 95.0: must be {k.range.describe(k.unit)}"
+    assert k.range.describe(k.unit) == "in (-90, 90) deg"
+
+
+def test_the_readme_parameter_tables_are_the_generated_ones():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(__file__).resolve().parent.parent / "tools" / "parameter_table.py"
+    r = subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import make_params
 
-from sepjax import design as dz
+from optimize import design as dz
 
 
 def test_every_unconstrained_point_maps_inside_the_bounds():
@@ -39,9 +39,9 @@ def test_default_bounds_follow_the_issue():
 
 def test_bounds_that_cannot_hold_n_max_gaskets_are_refused():
     with pytest.raises(ValueError, match="spacing_min"):
-        dz.Bounds(spacing_min=0.2, count_max=40.0)
+        dz.Bounds(0.1, 2.8266, spacing_min=0.2, count_max=40.0)
     with pytest.raises(ValueError, match="stiffness bounds"):
-        dz.Bounds(stiffness_min=1e6, stiffness_max=1e5)
+        dz.Bounds(0.1, 2.8266, stiffness_min=1e6, stiffness_max=1e5)
 
 
 def test_check_inside_names_the_variable_and_range():

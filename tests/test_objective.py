@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sepjax import design as dz
+from optimize import design as dz
+from optimize import objective as ob
 from sepjax import integrate
-from sepjax import objective as ob
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +49,11 @@ DESIGNS = [
 @pytest.mark.parametrize("design", DESIGNS)
 def test_gradient_matches_central_finite_differences(setup, design):
     params, obj = setup
-    j = jax.jit(lambda x: ob.terms(dz.Design(*x), params, obj).objective)
     t, g = ob.value_and_grad_jit(dz.Design(*map(jnp.asarray, design)), params, obj)
+
+    def j(x):  # J from the same compiled program as the gradient
+        return ob.value_and_grad_jit(dz.Design(*map(jnp.asarray, x)), params, obj)[0].objective
+
     x = np.array(design)
     for i, name in enumerate(dz.NAMES):
         e = np.zeros(3)

@@ -47,10 +47,11 @@ def _with_dt(params, dt):
 
 
 def test_a_step_past_the_rk4_bound_is_refused_with_the_bound():
+    from sepjax.case import prepare
     from sepjax.config import Config, ConfigError
 
     with pytest.raises(ConfigError) as e:
-        Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=0.01", "sim.save_every=1"]).params()
+        prepare(Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=0.01", "sim.save_every=1"]))
     msg = str(e.value)
     assert msg.startswith("sim.dt = 0.01: must be <= 0.00171 s for RK4 to stay stable")
     assert "all 20 gaskets" in msg and "\n" not in msg
@@ -63,13 +64,14 @@ def test_the_rk4_bound_separates_stable_from_unstable_steps():
     calibrated 2.83 m tube full engagement is shorter-lived and 2 × the bound stays finite,
     the bound being conservative there by more.
     """
+    from sepjax.case import prepare
     from sepjax.config import Config
     from sepjax.integrate import simulate
     from sepjax.params import RK4_LIMIT, stiffest_contact
 
-    p, _ = Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=5e-4", "sim.save_every=1",
+    p, _ = prepare(Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=5e-4", "sim.save_every=1",
                               'sim.contact="hard"', "sim.duration=1.0", "sub.radius=0.25",
-                              "tube.radius=0.27", "sub.head_length=2.6"]).params()  # fmt: skip
+                              "tube.radius=0.27", "sub.head_length=2.6"]))  # fmt: skip
     omega, _ = stiffest_contact(p)
     bound = RK4_LIMIT / omega
     assert bool(simulate(_with_dt(p, 0.95 * bound)).ok)
