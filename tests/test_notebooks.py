@@ -1,24 +1,36 @@
-"""The research notebooks run top to bottom at small sizes (and are stored without outputs)."""
+"""The research notebooks (jupytext percent sources) run top to bottom at small sizes."""
 
 from pathlib import Path
 
-import nbformat
+import jupytext
 import pytest
 from nbclient import NotebookClient
 
-NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
+NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("[0-9]*.py"))
+# What each notebook must show: text its outputs print, and how many figures.
+EXPECT = {
+    "01_reproduce_paper.py": (["holds", "paper"], 1),
+    "02_gradient_design.py": (["finite difference", "hard-mode J"], 1),
+    "03_batch_tradeoff.py": (["runs;", "finite", "deg,"], 1),
+}
 
 
-def test_there_are_three_notebooks():
-    assert len(NOTEBOOKS) == 3
+def test_every_notebook_has_expectations():
+    assert sorted(p.name for p in NOTEBOOKS) == sorted(EXPECT)
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_runs_and_is_stored_without_outputs(path, tmp_path, monkeypatch):
-    nb = nbformat.read(path, as_version=4)
-    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")
+def test_notebook_runs_and_shows_its_results(path, tmp_path, monkeypatch):
+    nb = jupytext.read(path)
     monkeypatch.setenv("SEPJAX_NOTEBOOK_SMALL", "1")
     NotebookClient(
         nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
     ).execute()
-    assert not any(o.get("output_type") == "error" for c in nb.cells for o in c.get("outputs", []))
+    outputs = [o for c in nb.cells for o in c.get("outputs", [])]
+    assert not any(o.get("output_type") == "error" for o in outputs)
+    text = "".join(o.get("text", "") for o in outputs if o.get("output_type") == "stream")
+    words, figures = EXPECT[path.name]
+    for w in words:
+        assert w in text, f"{path.name} printed no {w!r}"
+    n_png = sum("image/png" in o.get("data", {}) for o in outputs)
+    assert n_png >= figures

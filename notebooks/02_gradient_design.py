@@ -1,0 +1,67 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Gradient-based gasket design
+#
+# J = w·P/P₀ + (1 − w)·F/F₀ + penalties, with P and F smooth maxima over stage 2 (MODEL.md §9). We check the gradient against finite differences, then run a few Adam steps and round the count in hard mode.
+
+# %%
+import os
+import jax
+import numpy as np
+import matplotlib.pyplot as plt
+
+jax.config.update("jax_enable_x64", True)
+SMALL = os.environ.get("SEPJAX_NOTEBOOK_SMALL") == "1"
+# The shortened case: 0.05 s of steady sailing, exit near 0.56 s, RK4 step 0.25 ms.
+SHORT = ["sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4"] if SMALL else []
+
+# %%
+import jax.numpy as jnp
+from optimize import design as dz, objective as ob
+from sepjax import case
+
+base, _ = case.load(None, SHORT)
+smooth = ob.with_mode(base, 'smooth')
+obj = ob.baseline(base, 0.5)
+d0 = dz.of_params(smooth)
+terms, grad = ob.value_and_grad_jit(d0, smooth, obj)
+print('J =', float(terms.objective), ' dJ/dk_e =', float(grad.stiffness))
+
+# %% [markdown]
+# ## The gradient against a central difference
+
+# %%
+h = 1e-6 * float(d0.stiffness)
+J = lambda k: float(ob.evaluate(dz.Design(k, d0.count, d0.spacing), smooth, obj).objective)
+fd = (J(float(d0.stiffness) + h) - J(float(d0.stiffness) - h)) / (2 * h)
+print('forward mode', float(grad.stiffness), ' finite difference', fd)
+assert abs(fd / float(grad.stiffness) - 1) < 1e-4
+
+# %% [markdown]
+# ## A short optimisation
+
+# %%
+from optimize import loop
+
+setup, _ = loop.prepare(base, [0.5])
+state = loop.initial_state(setup)
+steps = 8 if SMALL else 60
+for _ in range(steps):
+    state = loop.advance(state, setup, 0.1, steps)
+h = np.array([r[1:] for r in state.history])
+plt.plot(h[:, 0], h[:, 1], 'o-'); plt.xlabel('step'); plt.ylabel('smooth J')
+designs, winners = loop.round_counts(state, setup)
+print('integer design', designs[0], ' hard-mode J', float(winners.objective[0]))
