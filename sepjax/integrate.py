@@ -1,13 +1,15 @@
 """Fixed-step RK4 rollout in ``lax.scan`` (MODEL.md §7).
 
 ``rollout(params)`` is a pure function of the parameter pytree: jit it, vmap
-it or differentiate it. ``simulate`` is the package's one jit boundary, with
-an optional progress bar.
+it or differentiate it. ``simulate`` is the jit boundary of one run (with an
+optional progress bar); batches are compiled in ``batch``, gradients in
+``objective`` and the optimiser, the trim solve in ``trim``.
 """
 
 from __future__ import annotations
 
 import functools
+import itertools
 from typing import NamedTuple
 
 import jax
@@ -15,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sepjax import geometry as geo
+from sepjax import kinematics as kin
 from sepjax import metrics as mx
 from sepjax.dynamics import Switches, vector_field_aux
 
@@ -56,9 +59,9 @@ def initial_state(params):
     u = params.uuv
     heading = u.pitch - u.alpha
     z = jnp.zeros(())
-    q0 = jnp.stack([z, z, z + u.pitch, z + params.sub.tail_length, z, z])
-    qd0 = jnp.stack([u.speed * jnp.cos(heading), u.speed * jnp.sin(heading), z, z, z, z])
-    return jnp.concatenate([q0, qd0])
+    q0 = kin.Pose(z, z, z + u.pitch, z + params.sub.tail_length, z, z)
+    qd0 = kin.Rates(u.speed * jnp.cos(heading), u.speed * jnp.sin(heading), z, z, z, z)
+    return kin.state(q0, qd0)
 
 
 def launch_steps(params):
@@ -74,7 +77,8 @@ def switches_at(k, y, latched, params) -> Switches:
     k0, k1 = launch_steps(params)
     locked = k < k0
     thrust = (k >= k0) & (k < k1)
-    tail = geo.tail_station(y[3], y[5], params)
+    p = kin.pose(y)
+    tail = geo.tail_station(p.x_s, p.eta2, params)
     return Switches(locked, thrust, latched | (~locked & (tail >= params.tube.length)))
 
 
@@ -99,13 +103,14 @@ def _sample(t, y, sw, aux):
             jnp.sum(aux.force_left), jnp.sum(aux.force_right))  # fmt: skip
 
 
-def rollout(params, y0=None, *, temperature=None, progress=None) -> Result:
+def rollout(params, y0=None, *, temperature=None, progress=None, progress_args=()) -> Result:
     """Integrate one separation; pure and traceable.
 
     ``y0`` defaults to ``initial_state(params)``. ``temperature`` is (τ_P [rad],
     τ_F [N]) of the smooth maxima in the metrics (default
     ``metrics.DEFAULT_TEMPERATURE``). ``progress`` is an optional host callback
-    ``progress(done_steps)`` called about 25 times per run.
+    ``progress(*progress_args, done_steps)`` called about 25 times per run;
+    ``progress_args`` are traced values passed through to it.
 
     Reverse-mode memory is bounded: each block of ``sim.save_every`` steps is
     rematerialised (``jax.checkpoint``), so a gradient stores one carry per
@@ -120,23 +125,25 @@ def rollout(params, y0=None, *, temperature=None, progress=None) -> Result:
 
     @jax.checkpoint
     def block(carry, params, temperature):
-        carry, (sw, aux) = _step(carry, params, temperature)
-        if every > 1:
+        # One scan over the block's steps, so the compiled program holds one copy
+        # of the RK4 step (it dominates the compile time).
+        def one(c, _):
+            return _step(c, params, temperature)[0], None
 
-            def one(c, _):
-                return _step(c, params, temperature)[0], None
-
-            carry = jax.lax.scan(one, carry, None, every - 1)[0]
-        return carry, (sw, aux)
+        return jax.lax.scan(one, carry, None, every)[0]
 
     def chunk(carry, i):
         t = carry.k * params.sim.dt
         y = carry.y
-        carry, (sw, aux) = block(carry, params, temperature)
+        # The sample: the state at the block's start with the switches and Aux
+        # of that step (the Aux is the first RK4 stage's, recomputed here).
+        sw = switches_at(carry.k, y, carry.latched, params)
+        _, aux = vector_field_aux(t, y, (params, sw))
+        carry = block(carry, params, temperature)
         if progress is not None:
             jax.lax.cond(
                 (i + 1) % tick == 0,
-                lambda: jax.debug.callback(progress, (i + 1) * every),
+                lambda: jax.debug.callback(progress, *progress_args, (i + 1) * every),
                 lambda: None,
             )
         return carry, _sample(t, y, sw, aux)
@@ -150,9 +157,37 @@ def rollout(params, y0=None, *, temperature=None, progress=None) -> Result:
     return Result(Trajectory(*samples), mx.finish(carry.acc, temperature), carry.y)
 
 
-@functools.partial(jax.jit, static_argnames=("progress",))
-def _simulate_jit(params, temperature, progress=None):
-    return rollout(params, temperature=temperature, progress=progress)
+@jax.jit
+def compiled_rollout(params, temperature, run=0) -> Result:
+    """``rollout`` compiled once per static configuration.
+
+    The rollout reports its steps to the callback registered under the
+    (traced) id ``run`` (``register_progress``); with none registered, as for
+    run 0, the reports are dropped. Every run with or without a bar shares the
+    one compiled program.
+    """
+    return rollout(params, temperature=temperature, progress=_report, progress_args=(run,))
+
+
+_CALLBACKS: dict[int, object] = {}  # run id -> callback(done_steps), while the run lasts
+_RUN_IDS = itertools.count(1)
+
+
+def register_progress(fn) -> int:
+    """Register ``fn(done_steps)`` for one run; returns the run id for ``compiled_rollout``."""
+    run = next(_RUN_IDS)
+    _CALLBACKS[run] = fn
+    return run
+
+
+def unregister_progress(run: int) -> None:
+    _CALLBACKS.pop(run, None)
+
+
+def _report(run, done):
+    fn = _CALLBACKS.get(int(np.asarray(run)))
+    if fn is not None:
+        fn(int(np.asarray(done)))
 
 
 def simulate(params, *, temperature=None, progress: bool = False) -> Result:
@@ -164,40 +199,22 @@ def simulate(params, *, temperature=None, progress: bool = False) -> Result:
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     temperature = tuple(jnp.asarray(v, jnp.float64) for v in temperature)
     if not progress:
-        return _simulate_jit(params, temperature)
+        return compiled_rollout(params, temperature, 0)
     from tqdm.auto import tqdm
 
     bar = tqdm(total=params.sim.n_steps, unit="step", delay=2.0, desc="simulate", leave=False)
     state = {"done": 0}
 
     def advance(done):
-        done = int(np.asarray(done))
         if done > state["done"]:  # host callbacks may arrive out of order
             bar.update(done - state["done"])
             state["done"] = done
 
+    run = register_progress(advance)
     try:
-        result = _simulate_jit(params, temperature, progress=_Progress(advance))
+        result = compiled_rollout(params, temperature, run)
         jax.block_until_ready(result)
     finally:
+        unregister_progress(run)
         bar.close()
     return result
-
-
-class _Progress:
-    """A hashable callback wrapper: one compiled program serves every bar."""
-
-    current = None
-
-    def __init__(self, fn):
-        _Progress.current = fn
-
-    def __call__(self, done):
-        if _Progress.current is not None:
-            _Progress.current(done)
-
-    def __hash__(self):
-        return hash(_Progress)
-
-    def __eq__(self, other):
-        return isinstance(other, _Progress)

@@ -121,6 +121,7 @@ def test_default_law_as_a_table_reproduces_the_default_rollout(tmp_path):
 
 
 def test_gradients_through_the_table_are_finite_and_match_fd(tmp_path):
+    from sepjax import kinematics as kin
     from sepjax.integrate import rollout
 
     path = tmp_path / "cn.csv"
@@ -129,11 +130,13 @@ def test_gradients_through_the_table_are_finite_and_match_fd(tmp_path):
 
     def pitch_after_exit(k):
         q = p.replace(gaskets=p.gaskets.replace(stiffness=k))
-        return jnp.abs(rollout(q).final_state[5])
+        return jnp.abs(kin.part(rollout(q).final_state, "eta2"))
 
-    g = float(jax.jit(jax.jacfwd(pitch_after_exit))(5e5))
-    f = jax.jit(pitch_after_exit)
-    fd = (float(f(5e5 * (1 + 1e-6))) - float(f(5e5 * (1 - 1e-6)))) / (1e-6 * 1e6)
+    # one compiled program gives the value (for the differences) and the derivative
+    value_and_slope = jax.jit(lambda k: jax.jvp(pitch_after_exit, (k,), (jnp.ones(()),)))
+    g = float(value_and_slope(5e5)[1])
+    f = lambda k: float(value_and_slope(k)[0])  # noqa: E731
+    fd = (f(5e5 * (1 + 1e-6)) - f(5e5 * (1 - 1e-6))) / (1e-6 * 1e6)
     assert np.isfinite(g) and g == pytest.approx(fd, rel=1e-4)
 
 

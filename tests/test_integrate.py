@@ -6,6 +6,7 @@ import numpy as np
 from conftest import make_params
 
 from sepjax import integrate
+from sepjax import metrics as mx
 from sepjax.dynamics import Switches, vector_field_aux
 
 
@@ -64,11 +65,11 @@ def test_smooth_mode_converges_to_hard_mode():
 def test_new_values_of_the_same_shapes_do_not_recompile():
     base = make_params("sim.duration=0.6")
     integrate.simulate(base)
-    before = integrate._simulate_jit._cache_size()
+    before = integrate.compiled_rollout._cache_size()
     for k in (2.5e5, 1e6):
         g = base.gaskets.replace(stiffness=k, count=12.0, spacing=0.2)
         integrate.simulate(base.replace(gaskets=g, env=base.env.replace(rho=1000.0)))
-    assert integrate._simulate_jit._cache_size() == before
+    assert integrate.compiled_rollout._cache_size() == before
 
 
 def test_same_config_gives_bit_identical_results():
@@ -85,3 +86,19 @@ def test_saved_samples_span_the_run():
     assert tr.t.shape == (6000 // 20 + 1,)
     np.testing.assert_allclose(np.asarray(tr.t)[[0, -1]], [0.0, 0.6], atol=1e-12)
     assert set(np.unique(np.asarray(tr.stage))) == {1, 2}
+
+
+def test_progress_goes_to_its_own_run_and_every_bar_shares_one_program():
+    p = make_params("sim.duration=0.6")
+    tau = tuple(jnp.asarray(v, jnp.float64) for v in mx.DEFAULT_TEMPERATURE)
+    a, b = [], []
+    run_a, run_b = integrate.register_progress(a.append), integrate.register_progress(b.append)
+    try:
+        jax.block_until_ready(integrate.compiled_rollout(p, tau, run_a))
+        before = integrate.compiled_rollout._cache_size()
+        jax.block_until_ready(integrate.compiled_rollout(p, tau, run_b))
+        assert integrate.compiled_rollout._cache_size() == before
+    finally:
+        integrate.unregister_progress(run_a), integrate.unregister_progress(run_b)
+    assert max(a) == max(b) == p.sim.n_steps
+    assert len(a) == len(b)  # each run's steps reached its own callback only
