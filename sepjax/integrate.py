@@ -8,7 +8,6 @@ optional progress bar); batches are compiled in ``batch``, gradients in
 
 from __future__ import annotations
 
-import functools
 import itertools
 from typing import NamedTuple
 
