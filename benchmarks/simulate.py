@@ -12,10 +12,12 @@ import time
 import jax
 import jax.numpy as jnp
 
-from sepjax.case import prepare
-from sepjax.config import Config
-from sepjax.integrate import compiled_rollout, simulate
-from sepjax.metrics import DEFAULT_TEMPERATURE
+jax.config.update("jax_enable_x64", True)
+
+from sepjax.case import prepare  # noqa: E402
+from sepjax.config import Config  # noqa: E402
+from sepjax.integrate import compiled_rollout, simulate  # noqa: E402
+from sepjax.metrics import DEFAULT_TEMPERATURE  # noqa: E402
 
 
 def timed(fn):

@@ -252,9 +252,11 @@ def paper_cases(setup) -> list[dict]:
     n = 20.0
     sp = float(derive(base.replace(gaskets=base.gaskets.replace(count=n)), ["gaskets.spacing"],
                       concrete=True)["gaskets"].spacing)  # fmt: skip
-    k = np.array([PAPER_STIFFNESS])
-    obj = jax.tree_util.tree_map(lambda a: a[:1], setup.obj_hard)
-    t = loop.hard_terms(k, np.full_like(k, n), np.full_like(k, sp), base, obj)
+    # In the (weights, N_CANDIDATES) block round_counts compiled: no new program.
+    rows_k = len(jax.tree_util.tree_leaves(setup.obj_hard)[0])
+    paper = np.resize(np.array(PAPER_STIFFNESS, float), loop.N_CANDIDATES)
+    k = np.tile(paper, (rows_k, 1))
+    t = loop.hard_terms(k, np.full_like(k, n), np.full_like(k, sp), base, setup.obj_hard)
     rows = []
     for j, ke in enumerate(PAPER_STIFFNESS):
         m = mx.Metrics(*(np.asarray(v)[0, j] for v in t.metrics))
@@ -264,6 +266,7 @@ def paper_cases(setup) -> list[dict]:
 
 
 def main(argv=None) -> int:
+    jax.config.update("jax_enable_x64", True)  # the application owns the process
     a = parser().parse_args(argv)
     try:
         _check_args(a)

@@ -1,7 +1,9 @@
-"""sepjax: differentiable simulation of a sub-vehicle's launch from a UUV's tube."""
+"""sepjax: differentiable simulation of a sub-vehicle's launch from a UUV's tube.
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
+Importing sepjax changes no JAX setting. It computes in float64: enable it
+with ``jax.config.update("jax_enable_x64", True)`` (or JAX_ENABLE_X64=1)
+before building parameters; the ``sepjax`` and ``python -m optimize``
+commands do this themselves.
+"""
 
 __version__ = "0.1.0"

@@ -9,6 +9,7 @@ import math
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from sepjax.case import prepare
@@ -264,6 +265,7 @@ def _calibrate_cmd(args) -> int:
 
 
 def main(argv=None) -> int:
+    jax.config.update("jax_enable_x64", True)  # the application owns the process
     args = parser().parse_args(argv)
     try:
         if args.command == "trim":

@@ -38,6 +38,21 @@ def check(key: str, value, ok: bool, allowed: str) -> None:
         raise ValueError(must(key, value, allowed))
 
 
+X64_MESSAGE = (
+    "sepjax computes in float64, and JAX is in 32-bit mode: call "
+    'jax.config.update("jax_enable_x64", True) (or set JAX_ENABLE_X64=1) before '
+    "building sepjax parameters"
+)
+
+
+def require_x64() -> None:
+    """One-line ValueError unless JAX's 64-bit mode is on."""
+    import jax
+
+    if not jax.config.jax_enable_x64:
+        raise ValueError(X64_MESSAGE)
+
+
 @dataclasses.dataclass(frozen=True)
 class Range:
     """An interval; None is unbounded. ``open_low``/``open_high`` exclude the ends."""
@@ -80,6 +95,7 @@ class Key:
     unit: str = ""
     range: Range | None = None
     doc: str = ""
+    symbol: str = ""  # as in MODEL.md
     source: str = ""
     degrees: bool = False
     length: int | None = None  # a list of exactly this many numbers

@@ -29,6 +29,7 @@ from sepjax.keys import (
     Range,
     check,
     key,
+    require_x64,
     show,
     validate_fields,
 )
@@ -76,8 +77,8 @@ class Env(_Leaves):
     SECTION = "env"
     TITLE = "the water"
     rho: float = key(1025.0, "kg/m^3", range=NONNEGATIVE, doc="water density",
-                     source="assumed (sea water)")  # fmt: skip
-    g: float = key(9.81, "m/s^2", range=NONNEGATIVE, doc="gravity", source="assumed")
+                     source="assumed (sea water)", symbol="ρ")  # fmt: skip
+    g: float = key(9.81, "m/s^2", range=NONNEGATIVE, doc="gravity", source="assumed", symbol="g")
 
 
 @pytree_dataclass
@@ -92,41 +93,43 @@ class UUV(_Leaves):
 
     SECTION = "uuv"
     TITLE = "the carrier vehicle"
-    mass: float = key(5975.0, "kg", range=POSITIVE, doc="mass", source="paper, Table 2")
+    mass: float = key(
+        5975.0, "kg", range=POSITIVE, doc="mass", source="paper, Table 2", symbol="m_u"
+    )
     inertia: float = key(9497.4, "kg m^2", range=POSITIVE, doc="pitch inertia",
-                         source="paper, Table 2")  # fmt: skip
+                         source="paper, Table 2", symbol="J_u")  # fmt: skip
     volume: float | None = key(
         None, "m^3", range=NONNEGATIVE, doc="displaced volume", source="assumed",
         derived="the UUV with its sub-vehicle is neutrally buoyant before the launch, "
-        "(m_u + m_s)/ρ − V_s (flooded tube) or (m_u + m_s)/ρ (dry tube); 0 when ρ = 0",
+        "(m_u + m_s)/ρ − V_s (flooded tube) or (m_u + m_s)/ρ (dry tube); 0 when ρ = 0", symbol="V_u",
     )  # fmt: skip
     ref_area: float = key(1.131, "m^2", range=POSITIVE, doc="reference area of the coefficients",
-                          source="assumed (a 1.2 m × 6 m hull)")  # fmt: skip
+                          source="assumed (a 1.2 m × 6 m hull)", symbol="S_u")  # fmt: skip
     ref_length: float = key(6.0, "m", range=POSITIVE, doc="reference length of the coefficients",
-                            source="assumed (a 1.2 m × 6 m hull)")  # fmt: skip
+                            source="assumed (a 1.2 m × 6 m hull)", symbol="l_u")  # fmt: skip
     speed: float = key(1.238255, "m/s", range=NONNEGATIVE, doc="forward speed U0",
-                       source=CALIBRATED)  # fmt: skip
+                       source=CALIBRATED, symbol="[0.7, 1.3] m/s")  # fmt: skip
     pitch: float = key(math.radians(10.0), "deg", degrees=True, range=Range(-90, 90, True, True),
-                       doc="initial pitch η10", source="paper, Table 2")  # fmt: skip
+                       doc="initial pitch η10", source="paper, Table 2", symbol="η10")  # fmt: skip
     alpha: float = key(0.0, "deg", kind=TRIM, degrees=True, doc="angle of attack at t = 0",
-                       source="trim")  # fmt: skip
+                       source="trim", symbol="α0")  # fmt: skip
     thrust: float = key(0.0, "N", kind=TRIM, doc="engine thrust at t = 0",
-                        source="trim (Table 2's T0 = 40.42 N)")  # fmt: skip
+                        source="trim (Table 2's T0 = 40.42 N)", symbol="T")  # fmt: skip
     elevator_moment: float = key(0.0, "N m", kind=TRIM, doc="elevator moment at t = 0",
-                                 source="trim (Table 2's M_δe0 = 4470.44 N m)")  # fmt: skip
+                                 source="trim (Table 2's M_δe0 = 4470.44 N m)", symbol="M_δe")  # fmt: skip
     cl: tuple = key((0.0, 1.9), kind=LIST, doc="lift coefficient: polynomial in α [rad], "
-                    "lowest power first", source="assumed")  # fmt: skip
+                    "lowest power first", source="assumed", symbol="C_L(α)")  # fmt: skip
     cd: tuple = key((0.04547989, 0.0, 1.5), kind=LIST, doc="drag coefficient: polynomial in α "
                     "[rad], lowest power first",
-                    source="assumed; cd[0] calibrated (held so that the trim needs Table 2's T0)")  # fmt: skip
+                    source="assumed; cd[0] calibrated (held so that the trim needs Table 2's T0)", symbol="C_D(α)")  # fmt: skip
     cm: tuple = key((0.0, 1.2), kind=LIST, doc="pitch-moment coefficient: polynomial in α [rad], "
-                    "lowest power first", source="assumed")  # fmt: skip
+                    "lowest power first", source="assumed", symbol="C_M(α)")  # fmt: skip
     cmq: float = key(-0.1, doc="pitch damping coefficient, M_q = ½ ρ V S l² C_mq q",
-                     source=CALIBRATED)  # fmt: skip
+                     source=CALIBRATED, symbol="[−1.0, −0.1]")  # fmt: skip
     added_mass: tuple = key(
         (360.0, 3500.0, 22900.0), kind=LIST, length=3, range=NONNEGATIVE,
         doc="[X_udot, Z_wdot, M_qdot] [kg, kg, kg m^2], the water carried along by the hull",
-        source="X_u̇ assumed (slender-hull estimate); Z_ẇ, M_q̇ " + CALIBRATED,
+        source="X_u̇ assumed (slender-hull estimate); Z_ẇ, M_q̇ " + CALIBRATED, symbol="(X_u̇, Z_ẇ, M_q̇)",
     )  # fmt: skip
 
 
@@ -140,26 +143,32 @@ class Sub(_Leaves):
 
     SECTION = "sub"
     TITLE = "the sub-vehicle, a cylinder"
-    mass: float = key(1195.0, "kg", range=POSITIVE, doc="mass", source="paper, Table 2")
+    mass: float = key(
+        1195.0, "kg", range=POSITIVE, doc="mass", source="paper, Table 2", symbol="m_s"
+    )
     inertia: float = key(2050.0, "kg m^2", range=POSITIVE, doc="pitch inertia",
-                         source="paper, Table 2")  # fmt: skip
-    radius: float = key(0.304642, "m", range=POSITIVE, doc="radius R_s", source=CALIBRATED)
+                         source="paper, Table 2", symbol="J_s")  # fmt: skip
+    radius: float = key(
+        0.304642, "m", range=POSITIVE, doc="radius R_s", source=CALIBRATED, symbol="[0.25, 0.33] m"
+    )
     tail_length: float = key(0.8866, "m", range=POSITIVE, doc="centroid to tail; the tail sits "
                              "on the tube bottom before launch",
-                             source="paper (Table 2's x_s0)")  # fmt: skip
-    head_length: float = key(1.94, "m", range=POSITIVE, doc="centroid to head", source=CALIBRATED)
+                             source="paper (Table 2's x_s0)", symbol="l_s1")  # fmt: skip
+    head_length: float = key(
+        1.94, "m", range=POSITIVE, doc="centroid to head", source=CALIBRATED, symbol="[1.94, 3.0] m"
+    )
     crossflow_cd: float = key(1.2, range=NONNEGATIVE, doc="cross-flow drag coefficient η·C_dc "
-                              "of the exposed length", source=CALIBRATED)  # fmt: skip
+                              "of the exposed length", source=CALIBRATED, symbol="[0.6, 1.2]")  # fmt: skip
     axial_cd: float = key(0.3, range=NONNEGATIVE, doc="nose drag coefficient on π R_s²",
-                          source="assumed")  # fmt: skip
+                          source="assumed", symbol="C_dx")  # fmt: skip
     nose_lift_slope: float = key(2.4, "1/rad", range=NONNEGATIVE, doc="C_Nα of the "
                                  "potential-flow nose lift on π R_s²; slender-body theory gives 2",
-                                 source=CALIBRATED)  # fmt: skip
+                                 source=CALIBRATED, symbol="[1.6, 2.4] /rad")  # fmt: skip
     fin_area: float = key(0.0, "m^2", range=NONNEGATIVE, doc="fin planform area at the tail, "
                           "acting once the tail is out",
-                          source="assumed (the paper states no fins)")  # fmt: skip
+                          source="assumed (the paper states no fins)", symbol="S_f")  # fmt: skip
     fin_lift_slope: float = key(3.0, "1/rad", range=NONNEGATIVE, doc="fin lift slope",
-                                source="assumed (the paper states no fins)")  # fmt: skip
+                                source="assumed (the paper states no fins)", symbol="C_Lα,f")  # fmt: skip
     cn_table: object = key(None, kind=PATH, config=False, doc="a hydro.CnTable, or None")
     added_mass: bool = key(True, kind=BOOL, static=True, doc="lateral added mass ρ π R_s² per "
                            "unit exposed length", source="assumed")  # fmt: skip
@@ -189,12 +198,14 @@ class Tube(_Leaves):
     SECTION = "tube"
     TITLE = "the launch tube, fixed in the UUV"
     x: float = key(1.1652655, "m", doc="bottom centre, forward in the UUV frame",
-                   source="calibrated (held so that the trim needs Table 2's M_δe0)")  # fmt: skip
-    y: float = key(-0.5, "m", doc="bottom centre, up in the UUV frame", source="assumed")
+                   source="calibrated (held so that the trim needs Table 2's M_δe0)", symbol="held")  # fmt: skip
+    y: float = key(
+        -0.5, "m", doc="bottom centre, up in the UUV frame", source="assumed", symbol="y_la"
+    )
     radius: float = key(0.324642, "m", range=POSITIVE, doc="R_la; must exceed sub.radius",
-                        source="assumed: sub.radius + 20 mm")  # fmt: skip
+                        source="assumed: sub.radius + 20 mm", symbol="R_la")  # fmt: skip
     length: float | None = key(None, "m", range=POSITIVE, doc="L_la", source="assumed",
-                               derived="tail_length + head_length (nose flush with the exit)")  # fmt: skip
+                               derived="tail_length + head_length (nose flush with the exit)", symbol="L_la")  # fmt: skip
     flooded: bool = key(True, kind=BOOL, static=True, doc="water in the tube: the sub-vehicle is "
                         "buoyant on its whole volume; false gives buoyancy on the exposed length "
                         "only (the paper's eq. 45)", source="assumed")  # fmt: skip
@@ -211,21 +222,23 @@ class Gaskets(_Leaves):
 
     SECTION = "gaskets"
     TITLE = "identical gaskets on both walls at x_i = first + (i − 1)·spacing"
-    stiffness: float = key(5.0e5, "N/m", range=POSITIVE, doc="k_e", source="paper, §4.2")
+    stiffness: float = key(
+        5.0e5, "N/m", range=POSITIVE, doc="k_e", source="paper, §4.2", symbol="k_e"
+    )
     count: float = key(20.0, kind=INT, range=Range(2.0), doc="n, an integer",
-                       source="paper, §4.2")  # fmt: skip
+                       source="paper, §4.2", symbol="n")  # fmt: skip
     first: float = key(0.1, "m", range=NONNEGATIVE, doc="height of the first gasket above the "
-                       "tube bottom", source="assumed")  # fmt: skip
+                       "tube bottom", source="assumed", symbol="x_1")  # fmt: skip
     spacing: float | None = key(None, "m", range=POSITIVE, doc="Δl; every gasket must sit inside "
                                 "the tube", source="paper (evenly spread, §4.3)",
-                                derived="(length − 2·first)/(count − 1)")  # fmt: skip
+                                derived="(length − 2·first)/(count − 1)", symbol="Δl")  # fmt: skip
     preload: float = key(0.0005, "m", range=NONNEGATIVE, doc="initial compression δ0; natural "
                          "length = tube.radius − sub.radius + preload",
-                         source="paper, §4.2")  # fmt: skip
+                         source="paper, §4.2", symbol="δ0")  # fmt: skip
     count_width: float = key(0.25, range=POSITIVE, config=False,
                              doc="width of the relaxed count's slot weights")  # fmt: skip
     max_count: int = key(40, kind=INT, static=True, doc="slots every layout is padded to, so "
-                         "one compiled program serves every count", source="—")  # fmt: skip
+                         "one compiled program serves every count", source="—", symbol="N_max")  # fmt: skip
     relaxed: bool = key(False, kind=BOOL, static=True, config=False,
                         doc="smooth slot weights for a fractional count")  # fmt: skip
 
@@ -246,9 +259,13 @@ class Launch(_Leaves):
     SECTION = "launch"
     TITLE = "the launch thrust"
     force: float = key(145600.0, "N", range=NONNEGATIVE, doc="launch thrust f along the "
-                       "sub-vehicle axis at its tail", source="paper, Table 2")  # fmt: skip
-    duration: float = key(0.06, "s", range=POSITIVE, doc="t_h", source="paper, Table 2")
-    time: float = key(0.5, "s", range=NONNEGATIVE, doc="t_0, end of stage 1", source="assumed")
+                       "sub-vehicle axis at its tail", source="paper, Table 2", symbol="f")  # fmt: skip
+    duration: float = key(
+        0.06, "s", range=POSITIVE, doc="t_h", source="paper, Table 2", symbol="t_h"
+    )
+    time: float = key(
+        0.5, "s", range=NONNEGATIVE, doc="t_0, end of stage 1", source="assumed", symbol="t_0"
+    )
 
 
 @pytree_dataclass
@@ -261,11 +278,11 @@ class Sim(_Leaves):
 
     SECTION = "sim"
     TITLE = "integration"
-    dt: float = key(1e-4, "s", range=POSITIVE, doc="RK4 step", source="—")
+    dt: float = key(1e-4, "s", range=POSITIVE, doc="RK4 step", source="—", symbol="Δt")
     eps_compression: float = key(1e-5, "m", range=POSITIVE, doc="smooth-mode width of the "
-                                 "compression switch", source="—")  # fmt: skip
+                                 "compression switch", source="—", symbol="ε_δ")  # fmt: skip
     eps_station: float = key(5e-3, "m", range=POSITIVE, doc="smooth-mode width of the body-end "
-                             "switches", source="—")  # fmt: skip
+                             "switches", source="—", symbol="ε_ξ")  # fmt: skip
     n_steps: int = key(20000, kind=INT, static=True, config=False,
                        doc="RK4 steps: sim.duration / sim.dt")  # fmt: skip
     save_every: int = key(10, kind=INT, static=True, doc="steps between saved samples; must "
@@ -384,6 +401,7 @@ class Params:
 
     def __post_init__(self):
         if _is_concrete(self):
+            require_x64()
             self._derive()
             self.validate()
 

@@ -76,3 +76,20 @@ def test_the_rk4_bound_separates_stable_from_unstable_steps():
     bound = RK4_LIMIT / omega
     assert bool(simulate(_with_dt(p, 0.95 * bound)).ok)
     assert not bool(simulate(_with_dt(p, 2.0 * bound)).ok)
+
+
+def test_import_changes_no_jax_setting_and_32_bit_mode_fails_with_one_line():
+    import subprocess
+    import sys
+
+    code = (
+        "import jax, sepjax\n"
+        "assert not jax.config.jax_enable_x64, 'import sepjax switched on x64'\n"
+        "from sepjax.params import Params\n"
+        "Params()\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env={k: v for k, v in __import__("os").environ.items() if k != "JAX_ENABLE_X64"})  # fmt: skip
+    assert r.returncode == 1
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("ValueError: sepjax computes in float64") and "jax_enable_x64" in last
