@@ -232,15 +232,19 @@ def as_run(params) -> dict:
     return out
 
 
-def parameter_table() -> str:
-    """The README's parameter tables (markdown), one per section, from the declarations."""
+def parameter_table(*, symbols: bool = False) -> str:
+    """The parameter tables (markdown), one per section, from the declarations:
+    the README's, or with ``symbols`` the model document's (MODEL.md §2)."""
     lines = []
     for section, table in KEYS.items():
         if section == "sepjax":
             continue
         cls = SECTIONS[section]
-        lines += [f"### `[{section}]` — {cls.TITLE}", "| key | meaning | unit | default | source |",
-                  "|---|---|---|---|---|"]  # fmt: skip
+        head = ["key", "symbol", "meaning", "unit", "default", "source"]
+        if not symbols:
+            head.remove("symbol")
+        lines += [f"#### `[{section}]` — {cls.TITLE}" if symbols else f"### `[{section}]` — {cls.TITLE}",
+                  "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]  # fmt: skip
         fields = {f.name: f for f in dataclasses.fields(cls)}
         for name, k in table.items():
             if k.derived:
@@ -248,15 +252,16 @@ def parameter_table() -> str:
             elif k.kind == TRIM:
                 default = '`"trim"`'
             elif name in fields:
-                f = fields[name]
-                raw = f.default
-                default = _shown_default(k, raw)
+                default = _shown_default(k, fields[name].default)
             elif section == "sim" and name == "duration":
                 default = f"{Sim.DEFAULT_DURATION:g}"
             else:
                 default = "none"
             unit = k.unit.replace("^2", "²").replace("^3", "³")
-            lines.append(f"| `{name}` | {k.doc} | {unit} | {default} | {k.source or '—'} |")
+            cells = [f"`{name}`", k.symbol or "–", k.doc, unit, default, k.source or "—"]
+            if not symbols:
+                cells.pop(1)
+            lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
 
