@@ -143,6 +143,11 @@ def hard_terms(k, n, s, params, obj):
     return jax.vmap(row)(k, n, s, obj)
 
 
+# Hard-mode candidates per weight in round_counts: the best and the last design,
+# each with n rounded down and up, and the config's own design.
+N_CANDIDATES = 5
+
+
 def round_counts(state: State, setup: Setup):
     """Finish: evaluate integer neighbours of the best and the last design, and the
     config's own, in hard mode; keep the best for each weight.
@@ -156,6 +161,7 @@ def round_counts(state: State, setup: Setup):
     ks = np.concatenate([ks, base[:, :1]], axis=1)
     ns = np.concatenate([ns, base[:, 1:2]], axis=1)
     ss = np.concatenate([ss, base[:, 2:]], axis=1)
+    assert ks.shape[1] == N_CANDIDATES
     t = hard_terms(jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.hard, setup.obj_hard)
     j = np.where(np.isfinite(np.asarray(t.objective)), np.asarray(t.objective), np.inf)
     pick = np.argmin(j, axis=1)

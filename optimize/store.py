@@ -57,7 +57,8 @@ def read_history(path: Path, *, pareto_weights=None) -> list:
             else:
                 k = 0
             rows.append((k, int(row[0]), *(float(v) for v in row[1:])))
-    assert header[-1] == "spacing", f"{path}: unexpected header {header}"
+    if header[-1] != "spacing":
+        raise ValueError(f"{path}: unexpected header {header} (a history.csv ends with spacing)")
     return rows
 
 

@@ -5,7 +5,7 @@ import tempfile
 # tests start (the SIGKILL test, the sharded run, the notebook kernels), so a
 # program compiled once is not compiled again in another process.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="sepjax-xla-"))
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
@@ -34,3 +34,14 @@ SHORT = ("sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4")
 @pytest.fixture(scope="session")
 def short_params():
     return make_params(*SHORT)
+
+
+# Files whose tests take longest start first, so the two workers finish together
+# (longest-first packing); within a file the order is unchanged.
+HEAVY_FIRST = ("test_calibrate.py", "test_optimize.py", "test_notebooks.py", "test_objective.py",
+               "test_hydro.py", "test_batch.py", "test_added_mass.py")  # fmt: skip
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))

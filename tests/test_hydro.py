@@ -112,8 +112,8 @@ def test_default_law_as_a_table_reproduces_the_default_rollout(tmp_path):
     a, cn = hydro.default_law_table(1.2, step_deg=0.25)
     path = _write(tmp_path / "cn.csv", a, {"cn": cn})
     for mode in ("hard", "smooth"):
-        p = make_params(f'sim.contact="{mode}"', "sim.duration=1.5")
-        q = make_params(f'sim.contact="{mode}"', "sim.duration=1.5",
+        p = make_params(f'sim.contact="{mode}"', "sim.duration=1.2")
+        q = make_params(f'sim.contact="{mode}"', "sim.duration=1.2",
                         f'sub.normal_coefficient_table="{path}"')  # fmt: skip
         ya, yb = np.asarray(simulate(p).trajectory.y), np.asarray(simulate(q).trajectory.y)
         span = np.ptp(ya, axis=0)

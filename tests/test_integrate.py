@@ -43,7 +43,17 @@ def test_rk4_fourth_order_on_a_window_without_switching():
         assert np.all(np.asarray(d)[:, real] > 0)
         inside = (np.asarray(xi) > -s.tail_length) & (np.asarray(xi) < s.head_length)
         assert np.all(inside == inside[0])
-    errors = [float(jnp.max(jnp.abs(_window(params, y0, dt, t_span)[0] - ref))) for dt in dts]
+    sw = Switches(jnp.array(False), jnp.array(True), jnp.array(False))
+
+    @jax.jit
+    def end_state(y0, dt, n):  # one program for every step size (n is traced)
+        def body(k, y):
+            return integrate.rk4_step(vector_field_aux, k * dt, y, dt, (params, sw))[0]
+
+        return jax.lax.fori_loop(0, n, body, y0)
+
+    errors = [float(jnp.max(jnp.abs(end_state(y0, dt, int(round(t_span / dt))) - ref)))
+              for dt in dts]  # fmt: skip
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 3.5) & (orders < 4.5)), (errors, orders)
 

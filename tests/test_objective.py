@@ -46,6 +46,8 @@ DESIGNS = [
 ]  # in a 2.8266 m tube
 
 
+# The gradient tests share one compiled value_and_grad: keep them on one worker.
+@pytest.mark.xdist_group("objective-gradient")
 @pytest.mark.parametrize("design", DESIGNS)
 def test_gradient_matches_central_finite_differences(setup, design):
     params, obj = setup
@@ -70,6 +72,7 @@ def test_gradient_matches_central_finite_differences(setup, design):
     assert np.any(loaded & released)
 
 
+@pytest.mark.xdist_group("objective-gradient")
 def test_reverse_mode_through_the_checkpointed_scan_equals_forward_mode(setup):
     params, obj = setup
     d = dz.Design(jnp.array(7e5), jnp.array(18.6), jnp.array(0.15))

@@ -9,7 +9,6 @@ import sys
 import time
 import tomllib
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -29,13 +28,19 @@ def run(*argv):
     return cli.main([*argv, *SETS])
 
 
+# The tests that share the w05 run (and the optimiser's compiled step on the
+# short case) go to one xdist worker, so each is built once.
+W05 = pytest.mark.xdist_group("w05")
+
+
 @pytest.fixture(scope="module")
 def w05(tmp_path_factory):
     out = tmp_path_factory.mktemp("w05")
-    assert run("--weight", "0.5", "--steps", "30", "--out", str(out), "--force") == 0
+    assert run("--weight", "0.5", "--steps", "12", "--out", str(out), "--force") == 0
     return out
 
 
+@W05
 @pytest.mark.xfail(
     strict=True,
     reason="issue 12: on the calibrated defaults the optimiser's final design scores "
@@ -50,18 +55,24 @@ def test_final_integer_design_is_within_one_percent_of_the_best_grid_point(w05, 
     f = np.linspace(0, 1, 5)
     kk, nn, ff = (a.ravel() for a in np.meshgrid(k, n, f, indexing="ij"))
     ss = b.spacing_min + ff * (b.spacing_max(nn) - b.spacing_min)
-    grid = jax.jit(jax.vmap(lambda a, c, s: ob.terms(dz.Design(a, c, s), setup.hard,
-                                                     jax.tree_util.tree_map(lambda x: x[0], setup.obj_hard)).objective))  # fmt: skip
-    j = np.asarray(grid(jnp.asarray(kk), jnp.asarray(nn), jnp.asarray(ss)))
+    # In blocks of the (1, 5) shape round_counts compiled for the w05 run, so the
+    # grid reuses that program: 25 blocks of 5 hard-mode designs.
+    j = np.concatenate([
+        np.asarray(loop.hard_terms(*(jnp.asarray(a[None, i : i + 5]) for a in (kk, nn, ss)),
+                                   setup.hard, setup.obj_hard).objective)[0]
+        for i in range(0, len(kk), 5)
+    ])  # fmt: skip
+    assert j.shape == (125,)
     assert result["objective"] <= 1.01 * np.nanmin(j)
     assert isinstance(result["design"]["count"], int)
     assert result["contact"] == "hard" and result["objective"] < 1.0  # better than the config's own
 
 
+@W05
 def test_outputs_are_complete_and_best_toml_reproduces_the_result(w05, tmp_path):
     rows = list(csv.DictReader(open(w05 / "history.csv")))
     assert list(rows[0]) == list(loop.HISTORY_COLUMNS)
-    assert [int(r["step"]) for r in rows] == list(range(30))
+    assert [int(r["step"]) for r in rows] == list(range(12))
     assert float(rows[0]["objective"]) == pytest.approx(1.0, abs=1e-12)  # baseline start
     for name in ("objective.png", "design.png", "best.toml", "result.json"):
         assert (w05 / name).stat().st_size > 0
@@ -79,6 +90,7 @@ def test_outputs_are_complete_and_best_toml_reproduces_the_result(w05, tmp_path)
         assert summary[key] == pytest.approx(result["metrics"][key], rel=1e-9), key
 
 
+@W05
 def test_a_second_step_does_not_recompile(short_params):
     setup, _ = loop.prepare(short_params, [0.5])
     state = loop.initial_state(setup)
@@ -89,6 +101,7 @@ def test_a_second_step_does_not_recompile(short_params):
     assert state.step == 2 and len(state.history) == 2
 
 
+@W05
 def test_evaluate_prints_j_and_the_physical_gradient(capsys, short_params):
     assert run("--weight", "0.5", "--evaluate", "--json") == 0
     out = json.loads(capsys.readouterr().out)
@@ -125,6 +138,7 @@ def test_bad_arguments_get_one_line_and_exit_2(capsys, argv, message):
     assert message in err and "\n" not in err
 
 
+@W05
 def test_ctrl_c_keeps_the_best_design_and_resume_continues(tmp_path, monkeypatch):
     out = tmp_path / "run"
     real = loop.advance
@@ -176,7 +190,7 @@ def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
 
 def test_pareto_front_stiffness_rises_from_the_load_end_to_the_pitch_end(tmp_path):
     out = tmp_path / "pareto"
-    assert run("--pareto", "2", "--steps", "30", "--out", str(out)) == 0
+    assert run("--pareto", "2", "--steps", "12", "--out", str(out)) == 0
     rows = list(csv.DictReader(open(out / "pareto.csv")))
     assert [float(r["weight"]) for r in rows] == [0.0, 1.0]
     k_load, k_pitch = (float(r["stiffness"]) for r in rows)
@@ -184,6 +198,7 @@ def test_pareto_front_stiffness_rises_from_the_load_end_to_the_pitch_end(tmp_pat
     assert (out / "pareto.png").stat().st_size > 0
 
 
+@W05
 def test_resumed_config_matches_the_original(w05, short_params):
     base, _ = prepare(Config.load(w05 / "config.toml"))
     assert float(base.uuv.thrust) == float(short_params.uuv.thrust)

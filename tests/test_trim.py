@@ -1,10 +1,12 @@
 """Trim (MODEL.md §6) against the paper's Table 2, and stage-1 equilibrium."""
 
+import jax
 import numpy as np
 import pytest
 from conftest import make_params
 
 from sepjax import integrate, trim
+from sepjax import kinematics as kin
 from sepjax.dynamics import Switches, vector_field
 
 
@@ -19,15 +21,16 @@ def test_stage1_at_trim_stays_in_equilibrium():
     p = make_params("sim.duration=0.6")
     tr = integrate.simulate(p).trajectory
     sw = Switches(np.array(True), np.array(False), np.array(False))
-    for y in np.asarray(tr.y)[np.asarray(tr.stage) == 1]:
-        acc = np.asarray(vector_field(0.0, y, (p, sw)))[6:]
-        assert np.max(np.abs(acc)) < 1e-9
+    locked = np.asarray(tr.y)[np.asarray(tr.stage) == 1]
+    ydot = jax.jit(jax.vmap(lambda y: vector_field(0.0, y, (p, sw))))(locked)
+    assert len(locked) > 100
+    assert np.max(np.abs(np.asarray(kin.velocities(ydot)))) < 1e-9  # every acceleration
 
 
 def test_trim_at_another_speed_and_pitch_balances_the_uuv():
     p = make_params("uuv.speed=2.0", "uuv.pitch=-5.0", "env.rho=1000")
     sw = Switches(np.array(True), np.array(False), np.array(False))
-    acc = np.asarray(vector_field(0.0, integrate.initial_state(p), (p, sw)))[6:]
+    acc = np.asarray(kin.velocities(vector_field(0.0, integrate.initial_state(p), (p, sw))))
     assert np.max(np.abs(acc)) < 1e-9
     assert float(p.uuv.thrust) > 40.42  # drag grows with speed
 
