@@ -26,7 +26,10 @@ def _common(p: argparse.ArgumentParser):
 
 
 def parser() -> argparse.ArgumentParser:
+    from sepjax import __version__
+
     ap = argparse.ArgumentParser(prog="sepjax", description=__doc__)
+    ap.add_argument("--version", action="version", version=f"sepjax {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="simulate one separation and write its outputs")
     _common(sim)
@@ -170,8 +173,11 @@ def _sweep_cmd(args) -> int:
         return 0
     if args.chunk < 1:
         raise ConfigError(must("--chunk", args.chunk, "an integer >= 1"))
-    if bool(args.grid) == (args.samples is not None):
+    if args.grid and args.samples is not None:
         raise ConfigError("sweep: give --grid (a product grid) or --samples with --vary, not both")
+    if not args.grid and args.samples is None:
+        raise ConfigError("sweep: nothing to sweep: give --grid section.key=v1,v2,... or "
+                          "--samples N with --vary section.key=uniform:a:b")  # fmt: skip
     if args.samples is not None:
         if args.samples < 1:
             raise ConfigError(must("--samples", args.samples, "an integer >= 1"))

@@ -101,3 +101,15 @@ def test_the_same_config_writes_bit_identical_files(tmp_path):
     a, b = np.load(runs[0] / "trajectory.npz"), np.load(runs[1] / "trajectory.npz")
     for key in a.files:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_version_and_a_sweep_with_nothing_to_sweep(tmp_path, capsys):
+    from sepjax import __version__
+
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"sepjax {__version__}"
+    assert cli.main(["sweep", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "nothing to sweep" in err and "--grid" in err and "--samples" in err
+    assert not (tmp_path / "x").exists()
