@@ -94,11 +94,16 @@ def _step(carry: Carry, params, temperature):
     sw = switches_at(carry.k, carry.y, carry.latched, params)
     y_next, aux = rk4_step(vector_field_aux, t, carry.y, dt, (params, sw))
     acc = mx.update(carry.acc, t, carry.y, sw, carry.latched, aux, params, temperature)
-    return Carry(carry.k + 1, y_next, sw.latched, acc), (sw, aux)
+    return Carry(carry.k + 1, y_next, sw.latched, acc)
 
 
-def _sample(t, y, sw, aux):
-    return (t, y, mx.stage_label(sw), aux.comp_left, aux.comp_right,
+def _sample(carry: Carry, params):
+    """The saved sample at ``carry``: its state with the switches and the Aux of the
+    step starting there (the first RK4 stage's, evaluated once more)."""
+    t = carry.k * params.sim.dt
+    sw = switches_at(carry.k, carry.y, carry.latched, params)
+    _, aux = vector_field_aux(t, carry.y, (params, sw))
+    return (t, carry.y, mx.stage_label(sw), aux.comp_left, aux.comp_right,
             jnp.sum(aux.force_left), jnp.sum(aux.force_right))  # fmt: skip
 
 
@@ -127,17 +132,12 @@ def rollout(params, y0=None, *, temperature=None, progress=None, progress_args=(
         # One scan over the block's steps, so the compiled program holds one copy
         # of the RK4 step (it dominates the compile time).
         def one(c, _):
-            return _step(c, params, temperature)[0], None
+            return _step(c, params, temperature), None
 
         return jax.lax.scan(one, carry, None, every)[0]
 
     def chunk(carry, i):
-        t = carry.k * params.sim.dt
-        y = carry.y
-        # The sample: the state at the block's start with the switches and Aux
-        # of that step (the Aux is the first RK4 stage's, recomputed here).
-        sw = switches_at(carry.k, y, carry.latched, params)
-        _, aux = vector_field_aux(t, y, (params, sw))
+        sample = _sample(carry, params)
         carry = block(carry, params, temperature)
         if progress is not None:
             jax.lax.cond(
@@ -145,13 +145,10 @@ def rollout(params, y0=None, *, temperature=None, progress=None, progress_args=(
                 lambda: jax.debug.callback(progress, *progress_args, (i + 1) * every),
                 lambda: None,
             )
-        return carry, _sample(t, y, sw, aux)
+        return carry, sample
 
     carry, samples = jax.lax.scan(chunk, carry, jnp.arange(n_chunks))
-    # The final state, as one more sample.
-    sw = switches_at(carry.k, carry.y, carry.latched, params)
-    _, aux = vector_field_aux(carry.k * params.sim.dt, carry.y, (params, sw))
-    last = _sample(carry.k * params.sim.dt, carry.y, sw, aux)
+    last = _sample(carry, params)  # the final state, as one more sample
     samples = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[None]]), samples, last)
     return Result(Trajectory(*samples), mx.finish(carry.acc, temperature), carry.y)
 
