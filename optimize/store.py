@@ -63,13 +63,15 @@ def read_history(path: Path, *, pareto_weights=None) -> list:
 
 
 def save_checkpoint(out: Path, state: State, *, pareto_weights=None) -> None:
-    """checkpoint.npz, then history.csv: a resume trusts the checkpoint's step."""
+    """history.csv, then checkpoint.npz. A kill between the two leaves a history
+    longer than the checkpoint, never shorter; a resume keeps the rows before the
+    checkpoint's step."""
     leaves = jax.tree_util.tree_leaves(state.opt_state)
     arrays = {f"opt_{i}": np.asarray(a) for i, a in enumerate(leaves)}
     arrays.update(step=np.asarray(state.step), z=state.z, best_z=state.best_z,
                   best_objective=state.best_objective)  # fmt: skip
-    atomic_write(out / "checkpoint.npz", lambda f: np.savez(f, **arrays))
     write_history(out / "history.csv", state.history, pareto_weights=pareto_weights)
+    atomic_write(out / "checkpoint.npz", lambda f: np.savez(f, **arrays))
 
 
 def load_checkpoint(out: Path, template: State, *, pareto_weights=None) -> State:

@@ -181,8 +181,11 @@ def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
     with np.load(out / "checkpoint.npz") as f:
         saved = int(f["step"])
     assert saved >= 4 and saved % 2 == 0
+    # Every checkpointed step is in the history (a kill after the history was
+    # written and before the checkpoint leaves one row pair more).
     rows = list(csv.DictReader(open(out / "history.csv")))
-    assert [int(r["step"]) for r in rows] == list(range(saved))
+    assert [int(r["step"]) for r in rows][:saved] == list(range(saved))
+    assert len(rows) in (saved, saved + 2)
     assert cli.main(["--resume", str(out), "--steps", str(saved + 2), "--no-plots"]) == 0
     rows = list(csv.DictReader(open(out / "history.csv")))
     assert [int(r["step"]) for r in rows] == list(range(saved + 2))
