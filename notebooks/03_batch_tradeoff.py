@@ -30,30 +30,41 @@ SHORT = ["sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4"] if SMALL else 
 
 # %%
 from sepjax import batch, sweep
+from sepjax import metrics as mx
 from sepjax.config import Config
 
 cfg = Config.load(None, SHORT + ['sim.contact="hard"'])
-ks = [1e5, 3e5, 1e6, 3e6] if SMALL else list(np.geomspace(5e4, 5e6, 9))
+ks = [5e4, 3e5, 1e6, 3e6] if SMALL else list(np.geomspace(5e4, 5e6, 9))
 ns = [10, 20, 30] if SMALL else [6, 10, 15, 20, 30, 40]
 points = sweep.grid_points([('gaskets.stiffness', ks), ('gaskets.count', ns)])
 params = sweep.build(cfg, points)
 res = batch.evaluate(batch.stack(params), chunk=16)
-print(len(points), 'runs;', int(res.ok.sum()), 'finite')
+status = np.array([mx.STATUS[s] for s in res.status])
+print(len(points), 'runs;', int(res.ok.sum()), 'valid separations;',
+      {str(s): int((status == s).sum()) for s in set(status) if s != 'ok'} or 'no failures')
+
+# %% [markdown]
+# A design whose body reaches the tube wall (status `strike`) is a failed separation, whatever
+# its pitch and load: it is marked with a red cross and left out of the front below.
 
 # %%
 pitch = np.degrees(res.metrics.pitch_sub)
 load = res.metrics.peak_load / 1e3
 k = np.array([p['gaskets.stiffness'] for p in points])
-sc = plt.scatter(load, pitch, c=np.log10(k))
-plt.colorbar(sc, label='log10 k_e')
+ok = res.ok
+sc = plt.scatter(load[ok], pitch[ok], c=np.log10(k[ok]))
+plt.scatter(load[~ok], pitch[~ok], marker='x', color='red', label='strike (failed separation)')
+plt.colorbar(sc, label='log10 k_e [N/m]')
 plt.xlabel('peak load [kN]'); plt.ylabel('peak pitch [deg]'); plt.grid(alpha=0.3)
+plt.legend()
 
 # %% [markdown]
-# The non-dominated designs: no other design has both less pitch and less load.
+# The non-dominated valid designs: no other valid design has both less pitch and less load.
 
 # %%
-front = [i for i in range(len(points)) if not any(
+valid = np.flatnonzero(ok)
+front = [i for i in valid if not any(
     (pitch[j] <= pitch[i]) & (load[j] <= load[i]) & ((pitch[j] < pitch[i]) | (load[j] < load[i]))
-    for j in range(len(points)))]
+    for j in valid)]
 for i in sorted(front, key=lambda i: load[i]):
     print(points[i], f'{pitch[i]:.3f} deg, {load[i]:.1f} kN')

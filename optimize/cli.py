@@ -220,6 +220,11 @@ def _finish(out, s, setup, state, interrupted, *, plots=True):
               f"(the config's own design scores 1)")  # fmt: skip
     else:
         _write_pareto(out, results, setup, plots)
+    for r in results:
+        if not r["metrics"]["valid"]:
+            print(f"optimize: warning: weight {r['weight']:g}: no candidate design separates "
+                  f"cleanly; the one kept has status {r['metrics']['status']}",
+                  file=sys.stderr)  # fmt: skip
     if plots:
         from optimize import plots as pl
 
@@ -231,12 +236,13 @@ def _write_pareto(out, results, setup, plots):
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     cols = ["weight", "objective", "pitch_term", "load_term", "stiffness", "count", "spacing",
-            "pitch_sub_deg", "peak_load_N"]  # fmt: skip
+            "pitch_sub_deg", "peak_load_N", "status"]  # fmt: skip
     w.writerow(cols)
     for r in results:
         d, m = r["design"], r["metrics"]
         w.writerow([repr(v) for v in (r["weight"], r["objective"], r["pitch_term"], r["load_term"],
-                    d["stiffness"], d["count"], d["spacing"], m["pitch_sub_deg"], m["peak_load_N"])])  # fmt: skip
+                    d["stiffness"], d["count"], d["spacing"], m["pitch_sub_deg"], m["peak_load_N"])]
+                   + [m["status"]])  # fmt: skip
     write_text(out / "pareto.csv", buf.getvalue())
     write_json(out / "result.json", {"front": results})
     if plots:

@@ -17,6 +17,7 @@ import optax
 
 from optimize import design as dz
 from optimize import objective as ob
+from sepjax import metrics as mx
 
 HISTORY_COLUMNS = ("step", "objective", "pitch_term", "load_term", "stiffness", "count", "spacing")
 
@@ -143,6 +144,16 @@ def hard_terms(k, n, s, params, obj):
     return jax.vmap(row)(k, n, s, obj)
 
 
+def choose(objective, status):
+    """Per row of (K, C) candidates, the index of the least finite J among the
+    valid ones (status ``metrics.OK``); a row without a valid candidate falls
+    back to its least finite J (its status then says why it failed)."""
+    j = np.where(np.isfinite(objective), objective, np.inf)
+    valid = status == mx.OK
+    j = np.where(valid.any(axis=1, keepdims=True), np.where(valid, j, np.inf), j)
+    return np.argmin(j, axis=1)
+
+
 # Hard-mode candidates per weight in round_counts: the best and the last design,
 # each with n rounded down and up, and the config's own design.
 N_CANDIDATES = 5
@@ -150,7 +161,7 @@ N_CANDIDATES = 5
 
 def round_counts(state: State, setup: Setup):
     """Finish: evaluate integer neighbours of the best and the last design, and the
-    config's own, in hard mode; keep the best for each weight.
+    config's own, in hard mode; keep the best valid one (no strike) for each weight.
 
     Returns (designs (K, 3) numpy, hard Terms of the winners).
     """
@@ -163,8 +174,7 @@ def round_counts(state: State, setup: Setup):
     ss = np.concatenate([ss, base[:, 2:]], axis=1)
     assert ks.shape[1] == N_CANDIDATES
     t = hard_terms(jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.hard, setup.obj_hard)
-    j = np.where(np.isfinite(np.asarray(t.objective)), np.asarray(t.objective), np.inf)
-    pick = np.argmin(j, axis=1)
+    pick = choose(np.asarray(t.objective), mx.status(t.metrics))
     rows = np.arange(len(ks))
     designs = np.stack([ks[rows, pick], ns[rows, pick], ss[rows, pick]], axis=1)
     winners = jax.tree_util.tree_map(lambda a: np.asarray(a)[rows, pick], t)

@@ -6,8 +6,9 @@ rollout over it in chunks of ``chunk`` samples: each chunk is one vmapped,
 jit-compiled call whose batch axis is sharded over every JAX device
 (``jax.sharding``; one compiled program serves every chunk, the last one
 padded). It returns the §9 metrics as arrays with a leading axis B and a
-per-sample status: a sample that goes NaN is flagged and leaves the others
-untouched (vmap keeps the samples independent).
+per-sample status (``metrics.STATUS``): a sample that goes NaN or strikes
+the tube is flagged and leaves the others untouched (vmap keeps the samples
+independent).
 
 Across hosts the same code runs under ``jax.distributed.initialize()``:
 ``jax.devices()`` then lists every host's devices and the mesh spans them.
@@ -26,13 +27,12 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from sepjax import metrics as mx
 from sepjax.integrate import Trajectory, rollout
 
-OK, NONFINITE = 0, 1
-STATUS = {OK: "ok", NONFINITE: "nonfinite"}
+OK, STATUS = mx.OK, mx.STATUS  # per-sample codes: metrics.status
 
 
 class BatchResult(NamedTuple):
     metrics: mx.Metrics  # every field with a leading axis B (numpy)
-    status: np.ndarray  # (B,) OK or NONFINITE
+    status: np.ndarray  # (B,) metrics.STATUS codes
     trajectory: Trajectory | None  # (B, S, …) when asked for
 
     @property
@@ -45,6 +45,15 @@ class BatchResult(NamedTuple):
 
 def _statics(p):
     return jax.tree_util.tree_structure(p)
+
+
+def groups(params_list: Sequence) -> list[list[int]]:
+    """Indices of ``params_list`` grouped by static settings (one compiled
+    program each), groups in order of first appearance, indices ascending."""
+    out: dict = {}
+    for i, p in enumerate(params_list):
+        out.setdefault(_statics(p), []).append(i)
+    return list(out.values())
 
 
 def stack(params_list: Sequence) -> object:
@@ -138,7 +147,7 @@ def evaluate(
             metrics = jax.tree_util.tree_map(lambda a, n=hi - lo: np.asarray(a)[:n], metrics)
             if traj is not None:
                 traj = jax.tree_util.tree_map(lambda a, n=hi - lo: np.asarray(a)[:n], traj)
-            status = np.where(np.isnan(metrics.nonfinite_time), OK, NONFINITE)
+            status = mx.status(metrics)
             res = BatchResult(metrics, status, traj)
             parts.append(res)
             if on_chunk is not None:

@@ -16,7 +16,9 @@ from sepjax.case import prepare
 from sepjax.config import Config, ConfigError
 from sepjax.keys import must
 
-EXIT_USAGE, EXIT_NUMERICAL = 2, 3
+# Exit statuses beyond 0 (a valid separation) and 1 (a bug): bad input, a
+# non-finite rollout, a failed separation (a strike or no exit; README "Exit status").
+EXIT_USAGE, EXIT_NUMERICAL, EXIT_FAILED = 2, 3, 4
 
 
 def _common(p: argparse.ArgumentParser):
@@ -139,11 +141,26 @@ def _simulate_cmd(args) -> int:
         from sepjax.io import trajectory_arrays
 
         pl.write_all(out, trajectory_arrays(result, params), params)
-    for s in summary["strikes"]:
-        when = "" if s["time_s"] is None else f" at t = {s['time_s']:.4f} s"
-        print(f"sepjax: warning: {s['kind']}{when}: {s['what']}", file=sys.stderr)
     _report(summary, out, plots=not args.no_plots)
-    return 0
+    if summary["valid"]:
+        return 0
+    for s in summary["strikes"]:
+        print(f"sepjax: strike: {strike_line(s)}", file=sys.stderr)
+    print(f"sepjax: failed separation (status {summary['status']}); the metrics in "
+          f'{out}/summary.json are flagged "valid": false', file=sys.stderr)  # fmt: skip
+    return EXIT_FAILED
+
+
+def strike_line(s: dict) -> str:
+    """One strike of ``metrics.strikes`` as a line: kind, time, side, station, what."""
+    parts = [s["kind"]]
+    if s["time_s"] is not None:
+        parts.append(f"at t = {s['time_s']:.4f} s")
+    if s.get("side"):
+        parts.append(f"{s['side']} side")
+    if s["x_m"] is not None:
+        parts.append(f"tube station x = {s['x_m']:.3f} m")
+    return ", ".join(parts) + f": {s['what']}"
 
 
 def _report(s: dict, out: Path, *, plots: bool):
@@ -151,6 +168,8 @@ def _report(s: dict, out: Path, *, plots: bool):
         return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.4g} {unit}"
 
     print(f"wrote {out}/ (trajectory.npz, summary.json, config.toml{', plots' if plots else ''})")
+    print(f"  status                  {s['status']}"
+          f"{'' if s['valid'] else ' (a failed separation: the metrics are flagged invalid)'}")  # fmt: skip
     print(f"  sub-vehicle peak pitch  {fmt(s['pitch_sub_deg'], 'deg')}")
     print(f"  UUV peak pitch change   {fmt(s['pitch_uuv_deg'], 'deg')}")
     print(f"  peak gasket load        {fmt(s['peak_load_N'], 'N')}")
@@ -169,6 +188,7 @@ def _sweep_cmd(args) -> int:
         cfg = Config.load(args.resume / "base.toml")
         table = sweep.run(cfg, [], args.resume, chunk=args.chunk, resume=True,
                           plots=not args.no_plots)  # fmt: skip
+        _warn_statuses(table)
         print(f"wrote {args.resume}/sweep.csv ({len(table)} rows)")
         return 0
     if args.chunk < 1:
@@ -188,7 +208,7 @@ def _sweep_cmd(args) -> int:
     else:
         points = sweep.grid_points([sweep.parse_grid(g) for g in args.grid])
     cfg = Config.load(args.config, args.overrides)
-    sweep.build(cfg, points[:1])  # a bad key or value fails here, before any output
+    params_list = sweep.build(cfg, points)  # a bad key or value fails here, before any output
     out = out_dir(args.out, args.force)
     out.mkdir(parents=True, exist_ok=True)
     import tomli_w
@@ -200,13 +220,22 @@ def _sweep_cmd(args) -> int:
     if table is not None:  # resume reads base.toml from DIR: keep the table findable
         base["sub"]["normal_coefficient_table"] = str((cfg.base_dir / table).resolve())
     write_text(out / "base.toml", tomli_w.dumps(base))
-    table = sweep.run(cfg, points, out, chunk=args.chunk, plots=not args.no_plots)
-    bad = sum(r["status"] != "ok" for r in table)
-    if bad:
-        print(f"sepjax: warning: {bad} of {len(table)} runs went non-finite (status column)",
-              file=sys.stderr)  # fmt: skip
+    table = sweep.run(cfg, points, out, chunk=args.chunk, plots=not args.no_plots,
+                      params_list=params_list)  # fmt: skip
+    _warn_statuses(table)
     print(f"wrote {out}/sweep.csv ({len(table)} rows)")
     return 0
+
+
+def _warn_statuses(table):
+    counts = {}
+    for r in table:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    bad = {k: v for k, v in counts.items() if k != "ok"}
+    if bad:
+        what = ", ".join(f"{v} {k}" for k, v in sorted(bad.items()))
+        print(f"sepjax: warning: {sum(bad.values())} of {len(table)} runs are not valid "
+              f"separations ({what}; see the status and strikes columns)", file=sys.stderr)  # fmt: skip
 
 
 def _fit_hydro_cmd(args) -> int:

@@ -18,6 +18,14 @@ from sepjax import kinematics as kin
 NAN = jnp.nan
 SIDES = ("left", "right")
 
+# The outcome of a run, one code each (a batch carries them as an int array).
+# Only OK is a separation: a strike (the body reaches the wall or the lip,
+# bottoms out, or comes back through the exit plane) and a run that never
+# leaves the tube are failed separations; their metrics are still reported.
+OK, NONFINITE, STRIKE, NO_EXIT = 0, 1, 2, 3
+STATUS = ("ok", "nonfinite", "strike", "no_exit")
+STRIKE_TIMES = ("wall_time", "lip_time", "bottom_time", "return_time")
+
 
 class Metrics(NamedTuple):
     """Per-run metrics; lengths in m, forces in N, angles in rad, times in s."""
@@ -233,10 +241,24 @@ def strikes(m: Metrics, params) -> list[dict]:
     return out
 
 
+def status(m: Metrics) -> np.ndarray:
+    """The status code of each run in ``m`` (numpy int, ``m``'s batch shape)."""
+    nonfinite = ~np.isnan(np.asarray(m.nonfinite_time))
+    hit = ~np.all([np.isnan(np.asarray(getattr(m, f))) for f in STRIKE_TIMES], axis=0)
+    no_exit = np.isnan(np.asarray(m.exit_time))
+    return np.select([nonfinite, hit, no_exit], [NONFINITE, STRIKE, NO_EXIT], OK)
+
+
 def summary(m: Metrics, params) -> dict:
-    """The §9 metrics as summary.json keys (mm, deg, N, s, m/s); n real gaskets only."""
+    """The §9 metrics as summary.json keys (mm, deg, N, s, m/s); n real gaskets only.
+
+    ``valid`` is true only for a separation without strikes (``status`` "ok").
+    """
     n = int(round(float(params.gaskets.count)))
+    code = int(status(m))
     return {
+        "valid": code == OK,
+        "status": STATUS[code],
         "pitch_sub_deg": float(np.degrees(m.pitch_sub)),
         "pitch_uuv_deg": float(np.degrees(m.pitch_uuv)),
         "peak_load_N": float(m.peak_load),

@@ -239,10 +239,11 @@ def _report(t3, findings, summaries, res, agreement) -> str:
     lines = ["# Reproduction of Chen et al. (2025), §4.2 and §4.3", "",
              "Six hard-mode runs (the paper's switch functions) through the batch API. "
              "Paper values from its Table 3; its row n3 = 30 is n = 40 (MODEL.md §11).", ""]  # fmt: skip
-    bad = [i for i, s in enumerate(res.status) if s != batch.OK]
+    bad = [f"{i} ({batch.STATUS[int(s)]})" for i, s in enumerate(res.status) if s != batch.OK]
     if bad:
         lines += [
-            f"**Warning:** runs {bad} went non-finite; their numbers are not trustworthy.",
+            f"**Warning:** runs {', '.join(bad)} are not valid separations; "
+            "their numbers describe a failed launch.",
             "",
         ]
     lines += ["## Table 3: mean maximum compression by region [mm]", "",

@@ -2,7 +2,7 @@
 
 A sweep is a list of points, each a ``{"section.key": value}`` dict applied to
 one base config; every point is built (derived defaults and trim redone per
-point), stacked and run through ``batch.evaluate``. ``sweep.csv`` is
+point), grouped by static settings, stacked and run through ``batch.evaluate``. ``sweep.csv`` is
 rewritten after every chunk (atomically), and ``sweep.json`` lists the
 points, so ``--resume`` skips the rows already written.
 """
@@ -140,8 +140,14 @@ def read_csv(path: Path) -> list[dict]:
 
 
 def run(cfg: Config, points: list[dict], out: Path, *, chunk=64, resume=False, progress=True,
-        plots=True, contact=None) -> list[dict]:  # fmt: skip
-    """Evaluate ``points`` into ``out``; returns the table of rows."""
+        plots=True, contact=None, params_list=None) -> list[dict]:  # fmt: skip
+    """Evaluate ``points`` into ``out``; returns the table of rows.
+
+    Points that differ in a static setting (``sim.contact``, the step count,
+    ``gaskets.max_count``, …) run as separate batches, one compiled program
+    per group, groups in order of first appearance; ``sweep.csv`` keeps the
+    points' order. ``params_list`` (from ``build``) saves building them again.
+    """
     out.mkdir(parents=True, exist_ok=True)
     done: list[dict] = []
     if resume:
@@ -152,19 +158,30 @@ def run(cfg: Config, points: list[dict], out: Path, *, chunk=64, resume=False, p
     else:
         keys = list(points[0])
         write_text(out / "sweep.json", json.dumps({"keys": keys, "points": points}) + "\n")
-    params_list = build(cfg, points, contact=contact)
-    stacked = batch.stack(params_list)
-    table = [dict(r) for r in done]
+    if params_list is None:
+        params_list = build(cfg, points, contact=contact)
+    groups = batch.groups(params_list)
+    # Groups run one after another, so the rows written are a prefix of this
+    # order; the CSV holds them sorted by point.
+    order = [i for g in groups for i in g]
+    table = dict(zip(sorted(order[: len(done)]), (dict(r) for r in done)))
 
-    def on_chunk(lo, hi, res):
-        table.extend(rows(points[lo:hi], res, params_list[lo:hi]))
-        write_csv(out / "sweep.csv", keys, table)
+    for g in groups:
+        start = sum(i in table for i in g)
+        if start == len(g):
+            continue
 
-    if len(done) < len(points):
-        batch.evaluate(stacked, chunk=chunk, progress=progress, on_chunk=on_chunk, start=len(done))
-    table = read_csv(out / "sweep.csv")
+        def on_chunk(lo, hi, res, g=g):
+            idx = g[lo:hi]
+            new = rows([points[i] for i in idx], res, [params_list[i] for i in idx])
+            table.update(zip(idx, new))
+            write_csv(out / "sweep.csv", keys, [table[i] for i in sorted(table)])
+
+        stacked = batch.stack([params_list[i] for i in g])
+        batch.evaluate(stacked, chunk=chunk, progress=progress, on_chunk=on_chunk, start=start)
+    result = read_csv(out / "sweep.csv")
     if plots:
         from sepjax import plots as pl
 
-        pl.sweep_plots(out, keys, table, METRIC_KEYS)
-    return table
+        pl.sweep_plots(out, keys, result, METRIC_KEYS)
+    return result

@@ -11,6 +11,7 @@ import pytest
 from conftest import SHORT, make_params
 
 from sepjax import batch, integrate
+from sepjax import metrics as mx
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +40,7 @@ def test_a_broken_sample_is_flagged_and_the_others_are_intact(family):
 
     broken = jax.tree_util.tree_map_with_path(stiff, family[1])
     res = batch.evaluate(batch.stack([family[0], broken, family[2]]), chunk=3)
-    assert list(res.status) == [batch.OK, batch.NONFINITE, batch.OK]
+    assert list(res.status) == [mx.OK, mx.NONFINITE, mx.OK]
     good = batch.evaluate(batch.stack([family[0], family[2]]), chunk=3)
     for name, a, b in zip(res.metrics._fields, res.metrics, good.metrics):
         np.testing.assert_array_equal(np.asarray(a)[[0, 2]], np.asarray(b), err_msg=name)

@@ -26,11 +26,13 @@ def test_simulate_writes_every_output(tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     for key in ("pitch_sub_deg", "pitch_uuv_deg", "peak_load_N", "peak_gasket_force_N",
                 "load_fluctuation_N", "max_compression_left_mm", "max_compression_right_mm",
-                "exit_time_s", "exit_speed_mps", "min_clearance_mm", "trim", "strikes"):  # fmt: skip
+                "exit_time_s", "exit_speed_mps", "min_clearance_mm", "trim", "strikes", "valid",
+                "status"):  # fmt: skip
         assert key in s, key
     assert len(s["max_compression_left_mm"]) == 20
     assert s["exit_time_s"] is not None and 0.5 < s["exit_time_s"] < 1.1
     assert set(s["trim"]) == {"thrust_N", "elevator_moment_Nm", "alpha_deg"}
+    assert s["valid"] is True and s["status"] == "ok" and s["strikes"] == []
     # The written config reruns to the same result.
     again = tmp_path / "again"
     assert cli.main(["simulate", str(out / "config.toml"), "--out", str(again), "--no-plots"]) == 0
@@ -75,19 +77,24 @@ def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
     assert not out.exists()  # nothing untrustworthy is written
 
 
-def test_a_wall_strike_is_a_finding_the_run_still_completes(tmp_path, capsys):
+def test_a_wall_strike_is_a_failed_separation_exit_4_and_flagged_invalid(tmp_path, capsys):
     """Two soft gaskets at the bottom cannot hold the sub-vehicle off the wall."""
     out = tmp_path / "strike"
     args = ["--set", "gaskets.count=2", "--set", "gaskets.stiffness=5e4", "--set",
             "gaskets.spacing=0.05", "--no-plots"]  # fmt: skip
-    assert cli.main(["simulate", "--out", str(out), *SHORT, *args]) == 0
+    assert cli.main(["simulate", "--out", str(out), *SHORT, *args]) == cli.EXIT_FAILED == 4
     s = json.loads((out / "summary.json").read_text())
+    assert s["valid"] is False and s["status"] == "strike"
     wall = [x for x in s["strikes"] if x["kind"] == "wall"]
     assert wall and wall[0]["time_s"] > 0.5 and wall[0]["side"] in ("left", "right")
     assert 0 <= wall[0]["x_m"] <= 3.4866 + 1e-9
-    assert s["min_clearance_mm"] < 0
-    err = capsys.readouterr().err
-    assert "sepjax: warning: wall at t = " in err
+    assert s["min_clearance_mm"] < 0  # the metrics are still written
+    err = capsys.readouterr().err.splitlines()
+    lines = [e for e in err if e.startswith("sepjax: strike: ")]
+    assert len(lines) == len({x["kind"] for x in s["strikes"]})  # one line per kind
+    wall_line = next(e for e in lines if e.startswith("sepjax: strike: wall, at t = "))
+    assert f"{wall[0]['side']} side" in wall_line and "tube station x = " in wall_line
+    assert err[-1].startswith("sepjax: failed separation (status strike)")
 
 
 def test_the_same_config_writes_bit_identical_files(tmp_path):

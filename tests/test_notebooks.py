@@ -11,7 +11,7 @@ NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("[0-9]*.py"
 EXPECT = {
     "01_reproduce_paper.py": (["holds", "paper"], 1),
     "02_gradient_design.py": (["finite difference", "hard-mode J"], 1),
-    "03_batch_tradeoff.py": (["runs;", "finite", "deg,"], 1),
+    "03_batch_tradeoff.py": (["runs;", "valid separations;", "'strike':", "deg,"], 1),
 }
 
 

@@ -206,3 +206,14 @@ def test_resumed_config_matches_the_original(w05, short_params):
     base, _ = prepare(Config.load(w05 / "config.toml"))
     assert float(base.uuv.thrust) == float(short_params.uuv.thrust)
     assert base.sim.n_steps == short_params.sim.n_steps
+
+
+def test_rounding_never_keeps_a_design_that_strikes_the_tube():
+    from sepjax import metrics as mx
+
+    j = np.array([[0.7, 0.9, 1.0], [0.5, np.nan, 0.8]])
+    ok, hit, nan = mx.OK, mx.STRIKE, mx.NONFINITE
+    # The best J strikes the wall in both rows: the best valid design wins.
+    assert list(loop.choose(j, np.array([[hit, ok, ok], [hit, nan, ok]]))) == [1, 2]
+    # No valid candidate at all: the least finite J is kept (its status says why).
+    assert list(loop.choose(j, np.array([[hit, hit, mx.NO_EXIT], [hit, nan, hit]]))) == [0, 0]

@@ -53,10 +53,39 @@ def test_monte_carlo_sweep_and_resume(tmp_path):
     assert _rows(out / "sweep.csv") == full
 
 
+def test_a_grid_over_the_contact_mode_equals_one_sweep_per_mode_and_resumes(tmp_path, capsys):
+    out = tmp_path / "both"
+    argv = ["sweep", *SETS, "--grid", "gaskets.stiffness=5e4,1e6", "--grid",
+            "sim.contact=hard,smooth", "--chunk", "2", "--out", str(out), "--no-plots"]  # fmt: skip
+    assert cli.main(argv) == 0
+    assert "2 of 4 runs are not valid separations (2 strike" in capsys.readouterr().err
+    rows = _rows(out / "sweep.csv")
+    assert [(r["gaskets.stiffness"], r["sim.contact"]) for r in rows] == [
+        ("50000.0", "hard"), ("50000.0", "smooth"), ("1000000.0", "hard"), ("1000000.0", "smooth")]  # fmt: skip
+    # k_e = 5e4 lets the body reach the wall: a failed separation, not "ok".
+    assert [r["status"] for r in rows] == ["strike", "strike", "ok", "ok"]
+    assert all("wall" in r["strikes"].split(";") for r in rows[:2])
+    cols = [*sweep.METRIC_KEYS, "status", "strikes"]
+    for mode in ("hard", "smooth"):
+        single = tmp_path / mode
+        assert cli.main(["sweep", *SETS, "--set", f"sim.contact={mode}", "--grid",
+                         "gaskets.stiffness=5e4,1e6", "--chunk", "2", "--out", str(single),
+                         "--no-plots"]) == 0  # fmt: skip
+        want = [{c: r[c] for c in cols} for r in _rows(single / "sweep.csv")]
+        assert [{c: r[c] for c in cols} for r in rows if r["sim.contact"] == mode] == want
+    # Stopped after the first group (the hard points, rows 0 and 2), then resumed.
+    lines = (out / "sweep.csv").read_text().splitlines(keepends=True)
+    (out / "sweep.csv").write_text(lines[0] + lines[1] + lines[3])
+    assert cli.main(["sweep", "--resume", str(out), "--chunk", "2", "--no-plots"]) == 0
+    assert _rows(out / "sweep.csv") == rows
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
         (["--grid", "gaskets.stiffness=-1,2"], "gaskets.stiffness"),
+        (["--grid", "gaskets.stiffness=1e6,-1"], "point 1 (gaskets.stiffness=-1)"),
+        (["--grid", "sim.contact=hard,rigid"], "sim.contact"),
         (["--grid", "gasket.stiffness=1,2"], "unknown section [gasket]"),
         (["--samples", "3", "--vary", "uuv.speed=beta:1:2"], "must be uniform or normal"),
         (["--samples", "3"], "needs at least one --vary"),
@@ -70,3 +99,4 @@ def test_bad_sweeps_get_one_line_and_exit_2(tmp_path, capsys, argv, message):
     assert cli.main(["sweep", *argv, "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
+    assert not (tmp_path / "x").exists()  # refused before any file is written
