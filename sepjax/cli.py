@@ -38,6 +38,9 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
     sim.add_argument("--force", action="store_true", help="write into a non-empty --out")
     sim.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    sim.add_argument("--check-dt", action="store_true",
+                     help="run with sim.dt and sim.dt/2, print the change in every summary "
+                     "metric, write nothing")  # fmt: skip
     tr = sub.add_parser("trim", help="solve the constant-speed trim (MODEL.md §6)")
     _common(tr)
     tr.add_argument("--json", action="store_true", help="print JSON")
@@ -110,9 +113,51 @@ def _trim_cmd(args) -> int:
     return 0
 
 
+def _warn_coarse(params):
+    from sepjax.params import coarse_step
+
+    msg = coarse_step(params)
+    if msg is not None:
+        print(f"sepjax: warning: {msg}", file=sys.stderr)
+
+
+def _check_dt_cmd(cfg, params) -> int:
+    """Run dt and dt/2 and print each summary metric's change."""
+    from sepjax import metrics as mx
+    from sepjax.integrate import simulate
+
+    dt = float(params.sim.dt)
+    half, _ = prepare(cfg.with_values(sim={"dt": dt / 2}))
+    print(f"sepjax: running sim.dt = {dt:g} s and {dt / 2:g} s", file=sys.stderr)
+    s1, s2 = (mx.summary(simulate(p).metrics, p) for p in (params, half))
+    rows = [(k, s1[k], s2[k]) for k in mx.SCALARS]
+    for side in ("left", "right"):  # the largest change over the gaskets
+        key = f"max_compression_{side}_mm"
+        d = np.abs(np.subtract(s1[key], s2[key]))
+        i = int(np.argmax(d))
+        rows.append((f"{key}[{i + 1}]", s1[key][i], s2[key][i]))
+    print(f"{'metric':<28s} {f'dt = {dt:g} s':>16s} {f'dt/2 = {dt / 2:g} s':>18s} {'change':>10s}")
+    worst = (0.0, None)
+    for k, a, b in rows:
+        if a is None or b is None:
+            print(f"{k:<28s} {str(a):>16s} {str(b):>18s} {'n/a':>10s}")
+            continue
+        rel = abs(a - b) / max(abs(b), 1e-300)
+        worst = max(worst, (rel, k), key=lambda w: w[0])
+        print(f"{k:<28s} {a:>16.6g} {b:>18.6g} {100 * rel:>9.3g}%")
+    print(f"{'status':<28s} {s1['status']:>16s} {s2['status']:>18s}")
+    if worst[1] is not None:
+        print(f"largest change: {100 * worst[0]:.3g} % ({worst[1]}); halve sim.dt again "
+              "if that is more than you can accept")  # fmt: skip
+    return 0
+
+
 def _simulate_cmd(args) -> int:
     cfg = Config.load(args.config, args.overrides)
     params, _ = prepare(cfg)
+    _warn_coarse(params)
+    if args.check_dt:
+        return _check_dt_cmd(cfg, params)
     out = out_dir(args.out, args.force)
     from sepjax.integrate import simulate
     from sepjax.io import write_run
@@ -209,6 +254,12 @@ def _sweep_cmd(args) -> int:
         points = sweep.grid_points([sweep.parse_grid(g) for g in args.grid])
     cfg = Config.load(args.config, args.overrides)
     params_list = sweep.build(cfg, points)  # a bad key or value fails here, before any output
+    from sepjax.params import coarse_step
+
+    coarse = [m for m in map(coarse_step, params_list) if m is not None]
+    if coarse:
+        print(f"sepjax: warning: {len(coarse)} of {len(points)} points: {coarse[0]}",
+              file=sys.stderr)  # fmt: skip
     out = out_dir(args.out, args.force)
     out.mkdir(parents=True, exist_ok=True)
     import tomli_w

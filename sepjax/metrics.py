@@ -25,6 +25,9 @@ SIDES = ("left", "right")
 OK, NONFINITE, STRIKE, NO_EXIT = 0, 1, 2, 3
 STATUS = ("ok", "nonfinite", "strike", "no_exit")
 STRIKE_TIMES = ("wall_time", "lip_time", "bottom_time", "return_time")
+# The scalar keys of ``summary`` (sweep.csv's metric columns).
+SCALARS = ("pitch_sub_deg", "pitch_uuv_deg", "peak_load_N", "peak_gasket_force_N",
+           "load_fluctuation_N", "exit_time_s", "exit_speed_mps", "min_clearance_mm")  # fmt: skip
 
 
 class Metrics(NamedTuple):

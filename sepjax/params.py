@@ -353,6 +353,29 @@ def stiffest_contact(params) -> tuple[float, int]:
     return omega, n
 
 
+# Accuracy, not stability: at least 2π/0.25 ≈ 25 steps per period of the
+# stiffest contact mode. Measured on the default case (hard contact, 1 s,
+# against dt = 5e-5 s): at ω·dt = 0.16 every peak metric lies within 0.7 % and
+# the load fluctuation within 4 %; at 0.32 the fluctuation is 9 % low; at 1.6
+# (dt = 1e-2 s, still stable) the peak gasket force is 6 % off and the
+# fluctuation 40 % low. The hard switches, not RK4's own error, set the scale.
+ACCURACY_LIMIT = 0.25
+
+
+def coarse_step(params) -> str | None:
+    """A one-line warning when sim.dt is stable but too coarse for the contact, else None."""
+    omega, _ = stiffest_contact(params)
+    dt = float(np.max(params.sim.dt))
+    if omega * dt <= ACCURACY_LIMIT:
+        return None
+    return (
+        f"sim.dt = {dt:g} s is stable but coarse: ω·dt = {omega * dt:.3g} on the stiffest gasket "
+        f"contact ({omega:.4g} rad/s); results resolve it for ω·dt <= {ACCURACY_LIMIT:g}, "
+        f"i.e. sim.dt <= {ACCURACY_LIMIT / omega:.2g} s (compare dt and dt/2 with "
+        "`sepjax simulate --check-dt`)"
+    )
+
+
 DERIVED = ("tube.length", "gaskets.spacing", "uuv.volume")  # in dependency order
 
 

@@ -23,8 +23,7 @@ from sepjax.case import prepare
 from sepjax.config import Config, ConfigError, parse_override
 from sepjax.files import write_text
 
-METRIC_KEYS = ("pitch_sub_deg", "pitch_uuv_deg", "peak_load_N", "peak_gasket_force_N",
-               "load_fluctuation_N", "exit_time_s", "exit_speed_mps", "min_clearance_mm")  # fmt: skip
+METRIC_KEYS = mx.SCALARS
 DISTRIBUTIONS = ("uniform", "normal")
 
 

@@ -120,3 +120,30 @@ def test_version_and_a_sweep_with_nothing_to_sweep(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "nothing to sweep" in err and "--grid" in err and "--samples" in err
     assert not (tmp_path / "x").exists()
+
+
+def test_a_stable_but_coarse_step_warns_and_check_dt_compares_dt_with_half_of_it(
+    tmp_path, capsys, monkeypatch
+):
+    from conftest import make_params
+
+    from sepjax import metrics as mx
+    from sepjax.params import coarse_step
+
+    assert coarse_step(make_params()) is None  # the default step resolves the contact
+    msg = coarse_step(make_params("sim.dt=1e-2", 'sim.contact="hard"', "sim.save_every=1"))
+    assert msg.startswith("sim.dt = 0.01 s is stable but coarse: ω·dt = 1.58")
+    assert "sim.dt <= 0.0016 s" in msg and "\n" not in msg
+    monkeypatch.chdir(tmp_path)
+    argv = ["simulate", "--check-dt", "--set", "sim.dt=2e-3", "--set", "sim.duration=0.7",
+            "--set", "launch.time=0.05", "--set", 'sim.contact="hard"']  # fmt: skip
+    assert cli.main(argv) == 0
+    out, err = capsys.readouterr()
+    warning = [e for e in err.splitlines() if e.startswith("sepjax: warning: sim.dt = 0.002 s")]
+    assert len(warning) == 1
+    rows = {line.split()[0]: line.split() for line in out.splitlines()}
+    assert rows["metric"][1:] == ["dt", "=", "0.002", "s", "dt/2", "=", "0.001", "s", "change"]
+    for k in mx.SCALARS:  # dt's value, dt/2's value, the change in percent
+        assert rows[k][3].endswith("%") and float(rows[k][1]) > 0 and float(rows[k][2]) > 0, k
+    assert rows["status"][1:] == ["ok", "ok"] and "largest change" in out
+    assert list(tmp_path.iterdir()) == []  # --check-dt writes nothing
