@@ -24,7 +24,7 @@ from optimize import loop, store
 from optimize import objective as ob
 from sepjax import metrics as mx
 from sepjax.case import prepare
-from sepjax.cli import EXIT_USAGE, out_dir
+from sepjax.cli import EXIT_USAGE, FORCE_HELP, out_dir
 from sepjax.config import Config, ConfigError, as_run
 from sepjax.files import write_json, write_text
 from sepjax.keys import must
@@ -42,7 +42,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--weight", type=float, help="w in [0, 1]: 1 weighs pitch only, 0 load only")
     ap.add_argument("--steps", type=int, help="optimiser steps (default 100)")
     ap.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
-    ap.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    ap.add_argument("--force", action="store_true", help=FORCE_HELP)
     ap.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
     ap.add_argument("--evaluate", action="store_true", help="print J and its gradient only")
     ap.add_argument("--design", help="with --evaluate: stiffness=..,count=..,spacing=..")

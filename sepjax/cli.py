@@ -14,11 +14,15 @@ import numpy as np
 
 from sepjax.case import prepare
 from sepjax.config import Config, ConfigError
+from sepjax.files import clear_written
 from sepjax.keys import must
 
 # Exit statuses beyond 0 (a valid separation) and 1 (a bug): bad input, a
 # non-finite rollout, a failed separation (a strike or no exit; README "Exit status").
 EXIT_USAGE, EXIT_NUMERICAL, EXIT_FAILED = 2, 3, 4
+
+
+FORCE_HELP = "remove the files sepjax wrote in a non-empty --out before, then write there"
 
 
 def _common(p: argparse.ArgumentParser):
@@ -36,7 +40,7 @@ def parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="simulate one separation and write its outputs")
     _common(sim)
     sim.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
-    sim.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    sim.add_argument("--force", action="store_true", help=FORCE_HELP)
     sim.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     sim.add_argument("--check-dt", action="store_true",
                      help="run with sim.dt and sim.dt/2, print the change in every summary "
@@ -54,7 +58,7 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
     sw.add_argument("--chunk", type=int, default=64, help="samples per compiled call (default 64)")
     sw.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
-    sw.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    sw.add_argument("--force", action="store_true", help=FORCE_HELP)
     sw.add_argument("--resume", type=Path, metavar="DIR", help="continue the sweep in DIR")
     sw.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     fh = sub.add_parser("fit-hydro", help="fit the UUV's cl, cd, cm polynomials to a CFD table")
@@ -65,7 +69,7 @@ def parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("reproduce", help="the paper's case studies (§4.2, §4.3), hard mode")
     _common(rp)
     rp.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
-    rp.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    rp.add_argument("--force", action="store_true", help=FORCE_HELP)
     rp.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     ca = sub.add_parser(
         "calibrate",
@@ -78,7 +82,7 @@ def parser() -> argparse.ArgumentParser:
     ca.add_argument("targets", type=Path, help="TOML file with [calibrate] and [[target]] tables")
     _common(ca)
     ca.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
-    ca.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    ca.add_argument("--force", action="store_true", help=FORCE_HELP)
     ca.add_argument("--no-plots", action="store_true", help="skip fit.png")
     return ap
 
@@ -93,8 +97,13 @@ def out_dir(out: Path | None, force: bool) -> Path:
             i += 1
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise ConfigError(f"--out {out}: folder is not empty (use --force to write into it)")
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise ConfigError(
+                f"--out {out}: folder is not empty (--force removes what sepjax wrote there "
+                "before and writes into it)"
+            )
+        clear_written(out)
     return out
 
 

@@ -36,6 +36,44 @@ def atomic_write(path: Path, write) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    _record(path)
+
+
+# Every folder sepjax writes into lists the names it wrote, so that ``--force``
+# can remove exactly those (stale figures of another design) and nothing else.
+MANIFEST = ".sepjax-written"
+_recorded: set[tuple[str, str]] = set()
+
+
+def _record(path: Path) -> None:
+    key = (str(path.parent.resolve()), path.name)
+    if key in _recorded:
+        return
+    manifest = path.parent / MANIFEST
+    names = manifest.read_text().split("\n") if manifest.exists() else []
+    if path.name not in names:
+        with open(manifest, "a") as f:
+            f.write(path.name + "\n")
+    _recorded.add(key)
+
+
+def clear_written(folder: Path) -> list[str]:
+    """Delete the files sepjax wrote into ``folder`` (as its manifest lists
+    them) and the manifest; anything else stays. Returns the names removed."""
+    folder = Path(folder)
+    manifest = folder / MANIFEST
+    if not manifest.is_file():
+        return []
+    removed = []
+    for name in dict.fromkeys(manifest.read_text().split("\n")):
+        target = folder / name
+        if name and "/" not in name and target.is_file() and not target.is_symlink():
+            target.unlink()
+            removed.append(name)
+    manifest.unlink()
+    root = str(folder.resolve())
+    _recorded.difference_update({k for k in _recorded if k[0] == root})
+    return removed
 
 
 def write_text(path: Path, text: str) -> None:

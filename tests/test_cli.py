@@ -64,6 +64,21 @@ def test_out_refuses_a_non_empty_folder(tmp_path, capsys):
     assert "not empty" in capsys.readouterr().err
 
 
+def test_force_removes_the_stale_files_of_an_earlier_run_and_nothing_else(tmp_path, capsys):
+    from sepjax.files import write_text
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "notes.txt").write_text("the user's own file")
+    for name in ("motion.png", "compression.png", "sweep.csv"):  # an earlier sepjax run
+        write_text(out / name, "stale")
+    assert cli.main(["simulate", "--out", str(out), *SHORT, "--no-plots"]) == 2
+    assert "--force removes what sepjax wrote there" in capsys.readouterr().err
+    assert cli.main(["simulate", "--out", str(out), *SHORT, "--no-plots", "--force"]) == 0
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "config.toml", "notes.txt", "summary.json", "trajectory.npz"]  # fmt: skip
+
+
 def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
     """An absurd cross-flow drag coefficient overflows the sub-vehicle's state in stage 2."""
     args = ["--set", "sub.crossflow_cd=1e12", "--set", "sim.duration=0.6"]

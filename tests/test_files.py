@@ -2,7 +2,7 @@
 
 import pytest
 
-from sepjax.files import atomic_write, write_text
+from sepjax.files import MANIFEST, atomic_write, clear_written, write_text
 
 
 def test_a_write_that_fails_midway_leaves_the_previous_file_intact(tmp_path):
@@ -16,7 +16,7 @@ def test_a_write_that_fails_midway_leaves_the_previous_file_intact(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         atomic_write(path, half)
     assert path.read_text() == "old\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST, "summary.json"]
 
 
 def test_a_completed_write_replaces_the_file(tmp_path):
@@ -38,3 +38,17 @@ def test_written_files_honour_the_umask(tmp_path):
         os.umask(old)
     assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o644
     assert (tmp_path / "b.txt").stat().st_mode & 0o777 == 0o600
+
+
+def test_clearing_removes_what_sepjax_wrote_and_nothing_else(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    (tmp_path / "sub").mkdir()
+    for name in ("motion.png", "summary.json", "motion.png"):  # rewritten: listed once
+        write_text(tmp_path / name, "x")
+    assert (tmp_path / MANIFEST).read_text().split() == ["motion.png", "summary.json"]
+    (tmp_path / "summary.json").unlink()  # a listed file already gone is no error
+    assert clear_written(tmp_path) == ["motion.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "sub"]
+    assert clear_written(tmp_path) == []  # no manifest: nothing to do
+    write_text(tmp_path / "motion.png", "y")  # recorded again after a clear
+    assert (tmp_path / MANIFEST).read_text().split() == ["motion.png"]
