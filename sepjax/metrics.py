@@ -25,9 +25,18 @@ SIDES = ("left", "right")
 OK, NONFINITE, STRIKE, NO_EXIT = 0, 1, 2, 3
 STATUS = ("ok", "nonfinite", "strike", "no_exit")
 STRIKE_TIMES = ("wall_time", "lip_time", "bottom_time", "return_time")
-# The scalar keys of ``summary`` (sweep.csv's metric columns).
-SCALARS = ("pitch_sub_deg", "pitch_uuv_deg", "peak_load_N", "peak_gasket_force_N",
-           "load_fluctuation_N", "exit_time_s", "exit_speed_mps", "min_clearance_mm")  # fmt: skip
+# The scalar keys of ``summary`` (sweep.csv's metric columns): name and unit.
+SCALAR_LABELS = {
+    "pitch_sub_deg": ("sub-vehicle peak pitch", "deg"),
+    "pitch_uuv_deg": ("UUV peak pitch change", "deg"),
+    "peak_load_N": ("peak combined gasket load", "N"),
+    "peak_gasket_force_N": ("peak single-gasket force", "N"),
+    "load_fluctuation_N": ("load fluctuation (right wall)", "N"),
+    "exit_time_s": ("exit time", "s"),
+    "exit_speed_mps": ("exit speed", "m/s"),
+    "min_clearance_mm": ("minimum wall clearance", "mm"),
+}
+SCALARS = tuple(SCALAR_LABELS)
 
 
 class Metrics(NamedTuple):

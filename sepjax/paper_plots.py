@@ -12,6 +12,7 @@ import numpy as np  # noqa: E402
 
 from sepjax import kinematics as kin  # noqa: E402
 from sepjax.files import save_figure  # noqa: E402
+from sepjax.plots import gasket_colours, stage_lines  # noqa: E402
 
 
 def _label(case):
@@ -28,7 +29,10 @@ def _runs(res, i):
 
 def fig8(out: Path, res, params, cases, idx):
     """Each gasket's compression against the sub-vehicle's relative displacement."""
-    fig, axs = plt.subplots(2, len(idx), figsize=(4.2 * len(idx), 6.5), sharey="row")
+    fig, axs = plt.subplots(2, len(idx), figsize=(4.4 * len(idx) + 1, 6.5), sharey="row",
+                            layout="constrained")  # fmt: skip
+    n_max = max(int(cases[i][1]) for i in idx)
+    colours = gasket_colours(fig, axs, n_max)
     for col, i in enumerate(idx):
         t, y, st, cl, cr, *_ = _runs(res, i)
         n = int(cases[i][1])
@@ -38,13 +42,13 @@ def fig8(out: Path, res, params, cases, idx):
         for row, (c, side) in enumerate(((cl, "left"), (cr, "right"))):
             ax = axs[row, col]
             for g in range(n):
-                ax.plot(gamma[inside], c[inside, g] * 1e3, lw=0.7)
+                ax.plot(gamma[inside], c[inside, g] * 1e3, lw=0.7, color=colours[g])
             ax.set_title(f"{side}, {_label(cases[i])}", fontsize=9)
             ax.set_xlabel("γ_t = relative displacement / L_la")
             ax.set_ylabel("compression [mm]")
             ax.grid(alpha=0.3)
-    fig.tight_layout()
     save_figure(fig, out / "fig08_compression.png")
+    return fig
 
 
 def forces(out: Path, res, cases, idx, name):
@@ -70,20 +74,32 @@ def _finish_pair(fig, axs, titles, xlabel, ylabel, path):
     save_figure(fig, path)
 
 
-def motion(out: Path, res, cases, idx, cols, labels, name, scale):
+def motion(out: Path, res, cases, idx, cols, labels, name, scale, *, in_tube=False):
+    """State components against time; ``in_tube`` keeps stages 1–2 only (the
+    sub-vehicle's tube-frame motion, which after the exit runs off to metres)."""
     fig, axs = plt.subplots(2, len(cols) // 2, figsize=(4 * len(cols) // 2, 6.5), sharex=True)
+    t_end = 0.0
     for i in idx:
-        t, y, *_ = _runs(res, i)
+        t, y, st, *_ = _runs(res, i)
+        keep = st <= 2 if in_tube else np.ones_like(st, bool)
+        t_end = max(t_end, float(t[keep][-1]))
         for ax, c, s in zip(axs.flat, cols, scale):
-            ax.plot(t, kin.part(y, c) * s, label=_label(cases[i]), lw=1)
+            ax.plot(t, np.where(keep, kin.part(y, c) * s, np.nan), label=_label(cases[i]), lw=1)
+    t, _, st, *_ = _runs(res, idx[0])
     for ax, lab in zip(axs.flat, labels):
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
+        stage_lines(ax, t, st)
+        if in_tube:
+            ax.set_xlim(0.0, t_end)
     for ax in axs[-1]:
         ax.set_xlabel("t [s]")
     axs.flat[0].legend(fontsize=7)
+    if in_tube:
+        fig.suptitle("sub-vehicle in the tube, until the exit", fontsize=10)
     fig.tight_layout()
     save_figure(fig, out / name)
+    return fig
 
 
 def fig12(out: Path, res, params, cases, idx):
@@ -96,8 +112,9 @@ def fig12(out: Path, res, params, cases, idx):
             v = np.asarray(getattr(res.metrics, field)[i])[:n] * 1e3
             ax.plot(x, v, "o-", ms=3, label=_label(cases[i]))
     titles = ("maximum compression, left gaskets", "maximum compression, right gaskets")
-    _finish_pair(fig, axs, titles, "γ_G = gasket position / L_la", "[mm]",
+    _finish_pair(fig, axs, titles, "γ_G = gasket position / L_la", "maximum compression [mm]",
                  out / "fig12_max_compression.png")  # fmt: skip
+    return fig
 
 
 SUB = (["x_s", "y_s", "eta2", "xd_s", "yd_s", "w2"], ["x_s [m]", "y_s [mm]", "η2 [deg]", "ẋ_s [m/s]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
@@ -112,8 +129,8 @@ def write_all(out: Path, res, params, cases):
     c1, c2 = [0, 1, 2], [3, 4, 5]
     fig8(out, res, params, cases, c1)
     forces(out, res, cases, c1, "fig09_forces.png")
-    motion(out, res, cases, c1, *SUB[:2], "fig10_sub_motion.png", SUB[2])
+    motion(out, res, cases, c1, *SUB[:2], "fig10_sub_motion.png", SUB[2], in_tube=True)
     motion(out, res, cases, c1, *UUV[:2], "fig11_uuv_motion.png", UUV[2])
     fig12(out, res, params, cases, c2)
-    motion(out, res, cases, c2, *LATERAL[:2], "fig13_sub_lateral.png", LATERAL[2])
+    motion(out, res, cases, c2, *LATERAL[:2], "fig13_sub_lateral.png", LATERAL[2], in_tube=True)
     forces(out, res, cases, c2, "fig14_forces.png")

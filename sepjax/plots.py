@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -14,49 +15,79 @@ import numpy as np  # noqa: E402
 from sepjax import kinematics as kin  # noqa: E402
 from sepjax.files import save_figure  # noqa: E402
 
+STAGE_LINES = {2: "lock released", 3: "exit"}
+
 
 def motion(arrays, params, path: Path):
-    t, q = arrays["t"], kin.pose(arrays["q"])
-    fig, ax = plt.subplots(2, 3, figsize=(12, 6), sharex=True)
+    """Top: the UUV over the whole run. Bottom: the sub-vehicle in the tube
+    (stages 1–2 only, so millimetres and tenths of a degree stay readable; after
+    the exit its tube-frame coordinates run off to metres)."""
+    t, q, st = arrays["t"], kin.pose(arrays["q"]), arrays["stage"]
+    inside = st <= 2
+
+    def tube(v):
+        return np.where(inside, v, np.nan)
+
+    fig, ax = plt.subplots(2, 3, figsize=(12, 6.5))
     rows = [
         ("x_u [m]", q.x_u), ("y_u [m]", q.y_u), ("η1 UUV pitch [deg]", np.degrees(q.eta1)),
-        ("x_s in tube [m]", q.x_s), ("y_s in tube [mm]", q.y_s * 1e3),
-        ("η2 sub pitch in tube [deg]", np.degrees(q.eta2)),
+        ("x_s in tube [m]", tube(q.x_s)), ("y_s in tube [mm]", tube(q.y_s * 1e3)),
+        ("η2 sub pitch in tube [deg]", tube(np.degrees(q.eta2))),
     ]  # fmt: skip
     for a, (label, v) in zip(ax.flat, rows):
         a.plot(t, v)
         a.set_ylabel(label)
-        _stages(a, arrays)
-    for a in ax[1]:
         a.set_xlabel("t [s]")
+        a.grid(alpha=0.3)
+        stage_lines(a, t, st)
+    if inside.any():
+        t_in = t[inside]
+        for a in ax[1]:
+            a.set_xlim(t_in[0], t_in[-1])
+    ax[0, 1].set_title("UUV, whole run")
+    ax[1, 1].set_title("sub-vehicle in the tube, until the exit")
     fig.suptitle("Motion of the UUV (top) and the sub-vehicle (bottom)")
     fig.tight_layout()
     save_figure(fig, path)
+    return fig
 
 
-def _stages(ax, arrays):
-    st, t = arrays["stage"], arrays["t"]
-    for s in (2, 3):
+def stage_lines(ax, t, st):
+    """Dashed lines at the lock release and the exit (first sample of stages 2, 3), labelled."""
+    for s, label in STAGE_LINES.items():
         idx = np.flatnonzero(st == s)
         if idx.size:
             ax.axvline(t[idx[0]], color="0.6", lw=0.8, ls="--")
+            ax.text(t[idx[0]], 0.98, f" {label}", transform=ax.get_xaxis_transform(),
+                    rotation=90, va="top", ha="right", fontsize=7, color="0.4")  # fmt: skip
+
+
+def gasket_colours(ax_or_fig, axes, n: int):
+    """A viridis colour per gasket 1..n (bottom first) and a colourbar naming them."""
+    cmap = plt.get_cmap("viridis", n)
+    norm = matplotlib.colors.BoundaryNorm(np.arange(0.5, n + 1.5), n)
+    sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
+    bar = ax_or_fig.colorbar(sm, ax=axes, label="gasket (1 = bottom)")
+    bar.set_ticks(np.unique(np.linspace(1, n, min(n, 6)).round()))
+    return [cmap(i) for i in range(n)]
 
 
 def compression(arrays, params, path: Path):
     stage2 = arrays["stage"] == 2
-    disp = arrays["q"][:, 3] - float(params.sub.tail_length)
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
+    disp = kin.part(arrays["q"], "x_s") - float(params.sub.tail_length)
+    fig, ax = plt.subplots(1, 2, figsize=(12.5, 4.5), sharey=True, layout="constrained")
+    n = arrays["compression_left"].shape[1]
+    colours = gasket_colours(fig, ax, n)
     for a, side in zip(ax, ("left", "right")):
         c = arrays[f"compression_{side}"] * 1e3
-        n = c.shape[1]
-        cmap = plt.get_cmap("viridis")
         for i in range(n):
-            a.plot(disp[stage2], c[stage2, i], color=cmap(i / max(n - 1, 1)), lw=0.9)
-        a.set_title(f"{side} gaskets (colour: bottom → top)")
+            a.plot(disp[stage2], c[stage2, i], color=colours[i], lw=0.9)
+        a.set_title(f"{side} gaskets")
         a.set_xlabel("sub-vehicle displacement in the tube γ_t [m]")
+        a.grid(alpha=0.3)
     ax[0].set_ylabel("compression [mm]")
-    fig.tight_layout()
     save_figure(fig, path)
+    return fig
 
 
 def forces(arrays, params, path: Path):
@@ -64,43 +95,95 @@ def forces(arrays, params, path: Path):
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, arrays["force_left"] / 1e3, label="left F_L")
     ax.plot(t, arrays["force_right"] / 1e3, label="right F_R")
-    _stages(ax, arrays)
+    stage_lines(ax, t, arrays["stage"])
     ax.set_xlabel("t [s]")
     ax.set_ylabel("combined gasket force [kN]")
     ax.legend()
     fig.tight_layout()
     save_figure(fig, path)
+    return fig
 
 
-def write_all(out: Path, arrays, params):
-    motion(arrays, params, out / "motion.png")
-    compression(arrays, params, out / "compression.png")
-    forces(arrays, params, out / "forces.png")
+def write_all(out: Path, arrays, params) -> dict:
+    """Every figure of one run; returns them by file name (closed, inspectable)."""
+    figs = {
+        "motion.png": motion(arrays, params, out / "motion.png"),
+        "compression.png": compression(arrays, params, out / "compression.png"),
+        "forces.png": forces(arrays, params, out / "forces.png"),
+    }
     if params.sub.cn_table is not None:
         cn_table(out / "normal_coefficient.png", params.sub.cn_table)
+    return figs
+
+
+def _number(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return np.nan
+
+
+def _show(v) -> str:
+    x = _number(v)
+    return str(v) if np.isnan(x) else f"{x:g}"
+
+
+def _axis_label(key: str) -> str:
+    from sepjax.config import KEYS
+
+    section, name = key.split(".", 1)
+    k = KEYS.get(section, {}).get(name)
+    return f"{key} [{k.unit}]" if k is not None and k.unit else key
 
 
 def sweep_plots(out: Path, keys, table, metric_keys):
-    """One figure per swept key: every scalar metric against that key."""
+    """One figure per swept key: every scalar metric against that key, one
+    series per value of a second swept key (a grid of two), failed runs
+    (status other than ok) marked with a red cross. Returns the figures."""
+    from sepjax.metrics import SCALAR_LABELS
 
-    def num(v):
-        try:
-            return float(v)
-        except (TypeError, ValueError):
-            return np.nan
-
+    figs = {}
     for key in keys:
-        x = np.array([num(r[key]) for r in table])
-        fig, axs = plt.subplots(2, 4, figsize=(14, 6), sharex=True)
+        raw = [r[key] for r in table]
+        x = np.array([_number(v) for v in raw])
+        ticks = None
+        if np.isnan(x).any():  # a text key (sim.contact): categories
+            ticks = list(dict.fromkeys(raw))
+            x = np.array([ticks.index(v) for v in raw], float)
+        others = [k for k in keys if k != key]
+        groups = {None: np.arange(len(table))}
+        if len(others) == 1 and len({r[others[0]] for r in table}) <= 10:
+            values = list(dict.fromkeys(r[others[0]] for r in table))
+            groups = {v: np.array([i for i, r in enumerate(table) if r[others[0]] == v])
+                      for v in values}  # fmt: skip
+        bad = np.array([r["status"] != "ok" for r in table])
+        fig, axs = plt.subplots(2, 4, figsize=(15, 6.5), sharex=True)
         for ax, m in zip(axs.flat, metric_keys):
-            y = np.array([num(r[m]) for r in table])
-            ax.plot(x, y, ".", alpha=0.7)
-            ax.set_ylabel(m)
+            y = np.array([_number(r[m]) for r in table])
+            for v, idx in groups.items():
+                idx = idx[np.argsort(x[idx], kind="stable")]
+                label = None if v is None else f"{others[0]} = {_show(v)}"
+                ax.plot(x[idx], y[idx], ".-" if v is not None else ".", label=label, alpha=0.8)
+            if bad.any():
+                ax.plot(x[bad], y[bad], "x", color="red", ms=8, label="failed (strike, …)")
+            name, unit = SCALAR_LABELS.get(m, (m, ""))
+            ax.set_ylabel(f"{name} [{unit}]" if unit else name, fontsize=8)
             ax.grid(alpha=0.3)
         for ax in axs[-1]:
-            ax.set_xlabel(key)
-        fig.tight_layout()
+            ax.set_xlabel(_axis_label(key))
+            if ticks is not None:
+                ax.set_xticks(range(len(ticks)), ticks)
+            elif np.all(x == np.round(x)) and np.ptp(x) < 1e3:
+                ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+            elif np.all(x > 0) and x.max() >= 20 * x.min():
+                ax.set_xscale("log")
+        handles, labels = axs.flat[0].get_legend_handles_labels()
+        if handles:
+            fig.legend(handles, labels, loc="upper center", ncol=min(len(handles), 6), fontsize=8)
+        fig.tight_layout(rect=(0, 0, 1, 0.94 if handles else 1))
         save_figure(fig, out / f"sweep_{key.replace('.', '_')}.png")
+        figs[key] = fig
+    return figs
 
 
 def hydro_fit(path: Path, table, fit):

@@ -33,12 +33,39 @@ def test_simulate_writes_every_output(tmp_path, capsys):
     assert s["exit_time_s"] is not None and 0.5 < s["exit_time_s"] < 1.1
     assert set(s["trim"]) == {"thrust_N", "elevator_moment_Nm", "alpha_deg"}
     assert s["valid"] is True and s["status"] == "ok" and s["strikes"] == []
+    _check_run_figures(out)
     # The written config reruns to the same result.
     again = tmp_path / "again"
     assert cli.main(["simulate", str(out / "config.toml"), "--out", str(again), "--no-plots"]) == 0
     np.testing.assert_allclose(
         np.load(again / "trajectory.npz")["q"], z["q"], rtol=1e-12, atol=1e-12
     )
+
+
+def _check_run_figures(out):
+    """motion.png and compression.png by content, redrawn from the run's own files."""
+    from sepjax import plots
+    from sepjax.case import load
+
+    arrays = dict(np.load(out / "trajectory.npz"))
+    params, _ = load(out / "config.toml")
+    motion = plots.motion(arrays, params, out / "motion.png")
+    t, st = arrays["t"], arrays["stage"]
+    in_tube = t[st <= 2]
+    for ax in motion.axes[3:]:  # the sub-vehicle row: stages 1-2 only
+        assert ax.get_xlim() == pytest.approx((in_tube[0], in_tube[-1]))
+    y_s = motion.axes[4]
+    assert y_s.get_ylabel() == "y_s in tube [mm]"
+    assert max(np.abs(y_s.get_ylim())) < 100  # millimetres, not the metres after the exit
+    for ax in motion.axes:
+        assert [x.get_text().strip() for x in ax.texts] == ["lock released", "exit"]
+    comp = plots.compression(arrays, params, out / "compression.png")
+    panels = [ax for ax in comp.axes if ax.get_title()]
+    bar = [ax for ax in comp.axes if ax.get_ylabel() == "gasket (1 = bottom)"]
+    assert len(panels) == 2 and len(bar) == 1
+    for ax in panels:
+        colours = {tuple(line.get_color()) for line in ax.lines}
+        assert len(ax.lines) == 20 and len(colours) == 20  # one colour per gasket
 
 
 def test_trim_json(capsys):

@@ -6,7 +6,7 @@ import json
 import pytest
 from conftest import SHORT
 
-from sepjax import cli, sweep
+from sepjax import cli, plots, sweep
 
 SETS = [a for s in SHORT for a in ("--set", s)]
 
@@ -36,6 +36,18 @@ def test_grid_sweep_writes_the_product_grid_in_full_precision(tmp_path):
         assert float(r[k]) == pytest.approx(s[k], rel=1e-12), k
     for key in ("gaskets_stiffness", "gaskets_count"):
         assert (out / f"sweep_{key}.png").stat().st_size > 0
+    figs = plots.sweep_plots(tmp_path, ["gaskets.stiffness", "gaskets.count"], rows,
+                             sweep.METRIC_KEYS)  # fmt: skip
+    by_count = figs["gaskets.count"].axes
+    assert by_count[4].get_xlabel() == "gaskets.count"
+    assert all(float(x).is_integer() for x in by_count[4].get_xticks())
+    assert by_count[0].get_ylabel() == "sub-vehicle peak pitch [deg]"
+    # one series per stiffness, each through its two counts
+    assert [line.get_label() for line in by_count[0].lines] == [
+        "gaskets.stiffness = 250000", "gaskets.stiffness = 1e+06"]  # fmt: skip
+    assert all(len(line.get_xdata()) == 2 for line in by_count[0].lines)
+    by_k = figs["gaskets.stiffness"].axes
+    assert by_k[4].get_xlabel() == "gaskets.stiffness [N/m]"
 
 
 def test_monte_carlo_sweep_and_resume(tmp_path):
@@ -64,6 +76,11 @@ def test_a_grid_over_the_contact_mode_equals_one_sweep_per_mode_and_resumes(tmp_
         ("50000.0", "hard"), ("50000.0", "smooth"), ("1000000.0", "hard"), ("1000000.0", "smooth")]  # fmt: skip
     # k_e = 5e4 lets the body reach the wall: a failed separation, not "ok".
     assert [r["status"] for r in rows] == ["strike", "strike", "ok", "ok"]
+    fig = plots.sweep_plots(tmp_path, ["gaskets.stiffness", "sim.contact"], rows,
+                            sweep.METRIC_KEYS)["sim.contact"]  # fmt: skip
+    failed = [line for line in fig.axes[0].lines if line.get_label().startswith("failed")]
+    assert len(failed) == 1 and len(failed[0].get_xdata()) == 2  # the strikes are marked
+    assert [t.get_text() for t in fig.axes[4].get_xticklabels()] == ["hard", "smooth"]
     assert all("wall" in r["strikes"].split(";") for r in rows[:2])
     cols = [*sweep.METRIC_KEYS, "status", "strikes"]
     for mode in ("hard", "smooth"):
