@@ -34,7 +34,13 @@ def _common(p: argparse.ArgumentParser):
 def parser() -> argparse.ArgumentParser:
     from sepjax import __version__
 
-    ap = argparse.ArgumentParser(prog="sepjax", description=__doc__)
+    ap = argparse.ArgumentParser(
+        prog="sepjax",
+        description="Simulate a sub-vehicle's launch from a UUV's vertical tube lined with "
+        "elastic gaskets (the model: MODEL.md in the repository).",
+        epilog="exit status: 0 a valid separation, 2 bad input, 3 the state went non-finite, "
+        "4 a failed separation (a strike or no exit; the outputs are still written, flagged)",
+    )
     ap.add_argument("--version", action="version", version=f"sepjax {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="simulate one separation and write its outputs")
