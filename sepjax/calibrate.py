@@ -550,20 +550,31 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
         log(f"screen {done}/{len(pts)} in hard mode, best cost {min(costs):.4g}")
     order = np.argsort(costs)[: spec.starts]
     refined = []
+    # Residual and Jacobian come from one program: trf asks for the Jacobian at
+    # nearly every point it evaluates, and a second, residual-only program would
+    # cost a compilation (about 7 s on the test case) to save a few tangents.
+    last: dict = {}
+
+    def both(u):
+        key = np.asarray(u, np.float64).tobytes()
+        if key not in last:
+            last.clear()
+            last[key] = smooth.residual_and_jacobian(u)
+        return last[key]
+
     for si, i in enumerate(order):
         state = {"n": 0}
 
         def fun(u, si=si, state=state):
             state["n"] += 1
-            r = smooth.residual(u)
+            r = both(u)[0]
             log(
                 f"start {si + 1}/{len(order)}, evaluation {state['n']}: cost {cost(r):.4g} (smooth)"
             )
             return np.where(np.isfinite(r), r, 1e6)
 
         def jac(u):
-            _, j = smooth.residual_and_jacobian(u)
-            return np.where(np.isfinite(j), j, 0.0)
+            return np.where(np.isfinite(both(u)[1]), both(u)[1], 0.0)
 
         sol = least_squares(fun, pts[i], jac=jac, bounds=(0.0, 1.0), method="trf",
                             max_nfev=spec.max_iterations, xtol=1e-6, ftol=1e-6, gtol=1e-8)  # fmt: skip
@@ -580,9 +591,12 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
         f"hard-mode cost {hard_costs[best]:.4g} on the full run")  # fmt: skip
     full_smooth = problem(False, "smooth")
     v_hard = np.asarray(full_hard.batch_values(jnp.asarray(np.repeat(u[None], block, 0))))[0]
-    v_smooth = np.asarray(full_smooth.values(jnp.asarray(u)))
+    if full_smooth is smooth:  # no [calibrate.search]: the compiled Jacobian serves
+        v_smooth = np.asarray(smooth.values_and_jacobian(jnp.asarray(u))[0])
+    else:
+        v_smooth = np.asarray(full_smooth.values(jnp.asarray(u)))
     r_hard, r_smooth = residuals(spec, v_hard), residuals(spec, v_smooth)
-    _, jac = smooth.residual_and_jacobian(u)
+    _, jac = both(u)
     sv = np.linalg.svd(jac, compute_uv=False) if np.all(np.isfinite(jac)) else np.array([np.nan])
     x = full_hard.physical(u)
     # Traced (no validation of the half-updated intermediate states), then concrete.

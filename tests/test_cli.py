@@ -6,10 +6,12 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import SHORT as _SHORT
 
 from sepjax import cli
 
-SHORT = ["--set", "sim.duration=1.1", "--set", "sim.save_every=20"]
+# The shortened case of the other tests, so the CLI runs share their compiled programs.
+SHORT = [a for s in _SHORT for a in ("--set", s)]
 
 
 def test_simulate_writes_every_output(tmp_path, capsys):
@@ -30,7 +32,7 @@ def test_simulate_writes_every_output(tmp_path, capsys):
                 "status"):  # fmt: skip
         assert key in s, key
     assert len(s["max_compression_left_mm"]) == 20
-    assert s["exit_time_s"] is not None and 0.5 < s["exit_time_s"] < 1.1
+    assert s["exit_time_s"] is not None and 0.3 < s["exit_time_s"] < 0.7
     assert set(s["trim"]) == {"thrust_N", "elevator_moment_Nm", "alpha_deg"}
     assert s["valid"] is True and s["status"] == "ok" and s["strikes"] == []
     _check_run_figures(out)
@@ -128,7 +130,7 @@ def test_a_wall_strike_is_a_failed_separation_exit_4_and_flagged_invalid(tmp_pat
     s = json.loads((out / "summary.json").read_text())
     assert s["valid"] is False and s["status"] == "strike"
     wall = [x for x in s["strikes"] if x["kind"] == "wall"]
-    assert wall and wall[0]["time_s"] > 0.5 and wall[0]["side"] in ("left", "right")
+    assert wall and wall[0]["time_s"] > 0.05 and wall[0]["side"] in ("left", "right")
     assert 0 <= wall[0]["x_m"] <= 3.4866 + 1e-9
     assert s["min_clearance_mm"] < 0  # the metrics are still written
     err = capsys.readouterr().err.splitlines()

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import make_params
+from conftest import SHORT, make_params
 
 from sepjax import cli, hydro
 from sepjax.integrate import simulate
@@ -111,10 +111,9 @@ def test_monotone_cubic_is_c1_monotone_and_differentiable():
 def test_default_law_as_a_table_reproduces_the_default_rollout(tmp_path):
     a, cn = hydro.default_law_table(1.2, step_deg=0.25)
     path = _write(tmp_path / "cn.csv", a, {"cn": cn})
-    for mode in ("hard", "smooth"):
-        p = make_params(f'sim.contact="{mode}"', "sim.duration=1.2")
-        q = make_params(f'sim.contact="{mode}"', "sim.duration=1.2",
-                        f'sub.normal_coefficient_table="{path}"')  # fmt: skip
+    for mode in ("hard", "smooth"):  # the law's runs share the other tests' programs
+        p = make_params(*SHORT, f'sim.contact="{mode}"')
+        q = make_params(*SHORT, f'sim.contact="{mode}"', f'sub.normal_coefficient_table="{path}"')
         ya, yb = np.asarray(simulate(p).trajectory.y), np.asarray(simulate(q).trajectory.y)
         span = np.ptp(ya, axis=0)
         assert np.max(np.abs(ya - yb) / np.where(span > 0, span, 1)) < 1e-6

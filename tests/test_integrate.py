@@ -83,7 +83,7 @@ def test_new_values_of_the_same_shapes_do_not_recompile():
 
 
 def test_same_config_gives_bit_identical_results():
-    p = make_params("sim.duration=0.7")
+    p = make_params("sim.duration=0.6")
     a = integrate.simulate(p)
     b = integrate.simulate(p)
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
@@ -91,9 +91,9 @@ def test_same_config_gives_bit_identical_results():
 
 
 def test_saved_samples_span_the_run():
-    p = make_params("sim.duration=0.6", "sim.save_every=20")
+    p = make_params("sim.duration=0.6")
     tr = integrate.simulate(p).trajectory
-    assert tr.t.shape == (6000 // 20 + 1,)
+    assert tr.t.shape == (6000 // 10 + 1,)
     np.testing.assert_allclose(np.asarray(tr.t)[[0, -1]], [0.0, 0.6], atol=1e-12)
     assert set(np.unique(np.asarray(tr.stage))) == {1, 2}
 
