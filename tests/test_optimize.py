@@ -101,7 +101,8 @@ def test_a_second_step_does_not_recompile(short_params):
     assert state.step == 2 and len(state.history) == 2
 
 
-@W05
+# --evaluate compiles the objective tests' value_and_grad program: share their worker.
+@pytest.mark.xdist_group("objective-gradient")
 def test_evaluate_prints_j_and_the_physical_gradient(capsys, short_params):
     assert run("--weight", "0.5", "--evaluate", "--json") == 0
     out = json.loads(capsys.readouterr().out)
