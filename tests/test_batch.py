@@ -39,9 +39,10 @@ def test_a_broken_sample_is_flagged_and_the_others_are_intact(family):
         return np.nan if [k.name for k in path[-2:]] == ["gaskets", "stiffness"] else x
 
     broken = jax.tree_util.tree_map_with_path(stiff, family[1])
-    res = batch.evaluate(batch.stack([family[0], broken, family[2]]), chunk=3)
+    # chunk 2, as the other batch tests: one compiled program serves them all
+    res = batch.evaluate(batch.stack([family[0], broken, family[2]]), chunk=2)
     assert list(res.status) == [mx.OK, mx.NONFINITE, mx.OK]
-    good = batch.evaluate(batch.stack([family[0], family[2]]), chunk=3)
+    good = batch.evaluate(batch.stack([family[0], family[2]]), chunk=2)
     for name, a, b in zip(res.metrics._fields, res.metrics, good.metrics):
         np.testing.assert_array_equal(np.asarray(a)[[0, 2]], np.asarray(b), err_msg=name)
 

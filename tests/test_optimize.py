@@ -161,6 +161,7 @@ def test_ctrl_c_keeps_the_best_design_and_resume_continues(tmp_path, monkeypatch
     assert json.loads((out / "result.json").read_text())["steps"] == 8
 
 
+@W05  # after the w05 run, so the subprocess finds its programs in the persistent cache
 def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "optimize", "--weight", "0.5", "--steps", "400",

@@ -18,7 +18,7 @@ def _rows(path):
 def test_grid_sweep_writes_the_product_grid_in_full_precision(tmp_path):
     out = tmp_path / "grid"
     argv = ["sweep", *SETS, "--grid", "gaskets.stiffness=2.5e5,1e6", "--grid",
-            "gaskets.count=10,20", "--chunk", "3", "--out", str(out)]  # fmt: skip
+            "gaskets.count=10,20", "--chunk", "2", "--out", str(out)]  # fmt: skip
     assert cli.main(argv) == 0
     rows = _rows(out / "sweep.csv")
     assert len(rows) == 4
