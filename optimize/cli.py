@@ -14,6 +14,7 @@ import io
 import json
 import math
 import sys
+import time
 from pathlib import Path
 
 import jax
@@ -54,6 +55,10 @@ def parser() -> argparse.ArgumentParser:
                     help="τ_n of the relaxed count (MODEL.md §8, default 0.25)")  # fmt: skip
     ap.add_argument("--temperature", type=float, default=ob.DEFAULT_TEMPERATURE,
                     help="smooth-max temperature as a fraction of the baseline maxima (default 0.01)")  # fmt: skip
+    ap.add_argument("--screen", type=int, default=loop.SCREEN, metavar="N",
+                    help="hard-mode designs screened over the bounds before the gradient "
+                    f"steps, each weight starting from its best (0: start from the config's "
+                    f"design; default {loop.SCREEN})")  # fmt: skip
     ap.add_argument("--checkpoint-every", type=int, default=5, metavar="N",
                     help="write a checkpoint every N steps (default 5)")  # fmt: skip
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
@@ -75,6 +80,8 @@ def _check_args(a):
         _bad("--count-width", a.count_width, "> 0")
     if not (math.isfinite(a.temperature) and 0 < a.temperature <= 1):
         _bad("--temperature", a.temperature, "in (0, 1]")
+    if a.screen < 0:
+        _bad("--screen", a.screen, "an integer >= 0")
     if a.checkpoint_every < 1:
         _bad("--checkpoint-every", a.checkpoint_every, "an integer >= 1")
     if a.pareto is not None and a.pareto < 2:
@@ -128,6 +135,7 @@ def _evaluate(a) -> int:
 
 def _settings(a, weights, refs, steps) -> dict:
     return {"weights": [float(w) for w in weights], "pareto": a.pareto is not None,
+            "screen": a.screen,
             "steps": steps, "lr": a.lr, "count_width": a.count_width,
             "temperature": a.temperature, "checkpoint_every": a.checkpoint_every,
             "refs": [float(r) for r in refs], "optimizer": "adam (optax.scale_by_adam), cosine-decayed step size"}  # fmt: skip
@@ -157,7 +165,15 @@ def _start(a):
     s = _settings(a, weights, refs, steps)
     store.write_toml(out / "config.toml", as_run(base))
     write_json(out / "run.json", s)
-    return out, s, setup, loop.initial_state(setup)
+    start = None
+    if a.screen > 0:
+        t0 = time.perf_counter()
+        start, j = loop.screen(setup, a.screen)
+        print(f"optimize: screened {len(loop.screen_designs(setup.bounds, a.screen)) + 1} "
+              "hard-mode designs in "
+              f"{time.perf_counter() - t0:.1f} s; best hard-mode J "
+              + ", ".join(f"{v:.4g}" for v in j), file=sys.stderr)  # fmt: skip
+    return out, s, setup, loop.initial_state(setup, start)
 
 
 def _optimize(a) -> int:
@@ -192,7 +208,7 @@ def _metrics_row(terms, i, params) -> dict:
 
 
 def _finish(out, s, setup, state, interrupted, *, plots=True):
-    designs, winners = loop.round_counts(state, setup)
+    designs, winners = loop.polish(setup, *loop.round_counts(state, setup))
     results = []
     for i, w in enumerate(s["weights"]):
         k, n, sp = (float(v) for v in designs[i])

@@ -1,8 +1,10 @@
-"""The optimisation loop: optax Adam on the unconstrained design, checkpointed.
+"""The optimisation loop: a hard-mode screen, then optax Adam, checkpointed.
 
-One jitted step evaluates J and its forward-mode gradient at the current
-design and applies the Adam update; with a batch of weights (the Pareto
-front) the same step is vmapped, so K optimisations run as one program.
+``screen`` evaluates a Latin hypercube of integer-count designs in hard mode
+and starts each weight from its best valid one. One jitted step evaluates J
+and its forward-mode gradient at the current design and applies the Adam
+update; with a batch of weights (the Pareto front) the same step is vmapped,
+so K optimisations run as one program. ``round_counts`` finishes in hard mode.
 """
 
 from __future__ import annotations
@@ -94,14 +96,83 @@ class State:
     best_z: np.ndarray
     best_objective: np.ndarray  # (K,) smooth J of best_z
     history: list  # rows: (k, step, objective, pitch_term, load_term, stiffness, count, spacing)
+    screen: np.ndarray | None = None  # (K, 3) best screened design per weight (k_e, n, Δl)
 
 
-def initial_state(setup: Setup) -> State:
+# Designs the global phase screens by default (plus the config's own): on the
+# shortened test case 40 hard runs take about 2 s after compilation, and the
+# rounding's compiled block serves them, so the screen adds no program.
+SCREEN = 24
+
+# Keep a start this far inside the box (in σ units), so the sigmoid map's
+# gradient does not vanish for a screened design on a bound.
+_INSIDE = 0.02
+
+
+def initial_state(setup: Setup, start: np.ndarray | None = None) -> State:
+    """Adam at the config's own design, or at ``start`` (K, 3) designs (from ``screen``)."""
     k = int(np.size(setup.obj_smooth.weight))
-    z0 = np.asarray(dz.to_unconstrained(dz.of_params(setup.base), setup.bounds))
-    z = np.tile(z0, (k, 1))
+    b = setup.bounds
+    if start is None:
+        z0 = np.asarray(dz.to_unconstrained(dz.of_params(setup.base), b))
+        z = np.tile(z0, (k, 1))
+    else:
+        z = np.stack([np.asarray(dz.to_unconstrained(dz.Design(*row), b)) for row in start])
+        u = np.clip(1 / (1 + np.exp(-z)), _INSIDE, 1 - _INSIDE)
+        z = np.log(u) - np.log1p(-u)
     state = jax.vmap(ADAM.init)(jnp.asarray(z))
-    return State(0, z, state, z.copy(), np.full(k, np.inf), [])
+    screen = None if start is None else np.asarray(start, np.float64)
+    return State(0, z, state, z.copy(), np.full(k, np.inf), [], screen)
+
+
+def screen_designs(bounds: dz.Bounds, n: int, seed: int = 0) -> np.ndarray:
+    """Integer-count designs (m, 3) spread over the box, in (log k_e, n, Δl as a
+    fraction of its range for that n):
+
+    * every integer count on the face Δl = Δl_max(n) (the gaskets spread over the
+      whole tube, the paper's layout, where the reference grids' best designs
+      lie), each with a k_e from a Latin hypercube over log k_e;
+    * ``n`` designs of a Latin hypercube through the whole box.
+    """
+    from scipy.stats import qmc
+
+    b = bounds
+    counts = np.arange(np.ceil(b.count_min), np.floor(b.count_max) + 1)
+    k_face = qmc.LatinHypercube(d=1, seed=seed + 1).random(len(counts))[:, 0]
+    face = np.column_stack([k_face, (counts - b.count_min) / (b.count_max - b.count_min),
+                            np.ones(len(counts))])  # fmt: skip
+    u = np.concatenate([face, qmc.LatinHypercube(d=3, seed=seed).random(n)])
+    k = np.exp(np.log(b.stiffness_min) + u[:, 0] * np.log(b.stiffness_max / b.stiffness_min))
+    c = np.round(b.count_min + u[:, 1] * (b.count_max - b.count_min))
+    sp = b.spacing_min + u[:, 2] * (b.spacing_max(c) - b.spacing_min)
+    return np.stack([k, c, sp], axis=1)
+
+
+def screen(setup: Setup, n: int, seed: int = 0):
+    """The global phase: the config's own design and ``n`` screened designs in
+    hard mode (``hard_terms`` blocks, the program the rounding compiles), J
+    formed per weight. Returns (best valid design per weight (K, 3), its hard J (K,))."""
+    g = setup.base.gaskets
+    own = np.array([[float(g.stiffness), float(g.count), float(g.spacing)]])
+    designs = np.concatenate([own, screen_designs(setup.bounds, n, seed)])
+    w = np.asarray(setup.obj_hard.weight)
+    k = w.size
+    block = k * N_CANDIDATES
+    pad = -len(designs) % block
+    padded = np.concatenate([designs, np.repeat(designs[-1:], pad, 0)])
+    pitch, load, pen, status = [], [], [], []
+    for lo in range(0, len(padded), block):
+        part = padded[lo : lo + block].reshape(k, N_CANDIDATES, 3)
+        t = hard_terms(*(jnp.asarray(part[..., i]) for i in range(3)), setup.hard, setup.obj_hard)
+        pitch.append(np.asarray(t.pitch_term).ravel())
+        load.append(np.asarray(t.load_term).ravel())
+        pen.append(np.asarray(t.penalty).ravel())
+        status.append(mx.status(t.metrics).ravel())
+    m = len(designs)
+    pitch, load, pen, status = (np.concatenate(a)[:m] for a in (pitch, load, pen, status))
+    j = w[:, None] * pitch + (1 - w[:, None]) * load + pen  # (K, m)
+    pick = choose(j, np.broadcast_to(status, j.shape))
+    return designs[pick], j[np.arange(k), pick]
 
 
 def advance(state: State, setup: Setup, lr: float, steps: int) -> State:
@@ -118,7 +189,8 @@ def advance(state: State, setup: Setup, lr: float, steps: int) -> State:
     better = np.isfinite(j) & (j < state.best_objective)
     best_z = np.where(better[:, None], state.z, state.best_z)
     best_j = np.where(better, j, state.best_objective)
-    return State(state.step + 1, np.asarray(z_new), opt_state, best_z, best_j, state.history)
+    return State(state.step + 1, np.asarray(z_new), opt_state, best_z, best_j, state.history,
+                 state.screen)  # fmt: skip
 
 
 def integer_candidates(setup: Setup, zs):
@@ -161,7 +233,8 @@ N_CANDIDATES = 5
 
 def round_counts(state: State, setup: Setup):
     """Finish: evaluate integer neighbours of the best and the last design, and the
-    config's own, in hard mode; keep the best valid one (no strike) for each weight.
+    screen's best (the config's own without a screen), in hard mode; keep the best
+    valid one (no strike) for each weight.
 
     Returns (designs (K, 3) numpy, hard Terms of the winners).
     """
@@ -169,6 +242,8 @@ def round_counts(state: State, setup: Setup):
     ks, ns, ss = integer_candidates(setup, zs)
     g = setup.base.gaskets
     base = np.array([[float(g.stiffness), float(g.count), float(g.spacing)]] * len(ks))
+    if state.screen is not None:
+        base = np.asarray(state.screen)
     ks = np.concatenate([ks, base[:, :1]], axis=1)
     ns = np.concatenate([ns, base[:, 1:2]], axis=1)
     ss = np.concatenate([ss, base[:, 2:]], axis=1)
@@ -178,4 +253,36 @@ def round_counts(state: State, setup: Setup):
     rows = np.arange(len(ks))
     designs = np.stack([ks[rows, pick], ns[rows, pick], ss[rows, pick]], axis=1)
     winners = jax.tree_util.tree_map(lambda a: np.asarray(a)[rows, pick], t)
+    return designs, winners
+
+
+# Compass search of ``polish``: factor on k_e and step in the spacing fraction
+# of the first round; each round halves both (in log k_e and in the fraction).
+POLISH_ROUNDS = 4
+POLISH_K, POLISH_F = 1.5, 0.2
+
+
+def polish(setup: Setup, designs, winners, rounds: int = POLISH_ROUNDS):
+    """Hard-mode compass search at each weight's fixed integer count: the design
+    and its four neighbours (k_e × or ÷ a factor, Δl's fraction of its range ±
+    a step, clipped to the box) in one ``hard_terms`` block; keep the best
+    valid, halve the steps, repeat. Returns (designs (K, 3), hard Terms)."""
+    b = setup.bounds
+    designs = np.array(designs, np.float64)
+    for r in range(rounds):
+        fk, df = POLISH_K ** (0.5**r), POLISH_F * 0.5**r
+        k, n, s = designs.T
+        top = b.spacing_max(n)
+        frac = (s - b.spacing_min) / (top - b.spacing_min)
+        ks = np.stack([k, k * fk, k / fk, k, k], axis=1).clip(b.stiffness_min, b.stiffness_max)
+        fr = np.stack([frac, frac, frac, frac + df, frac - df], axis=1).clip(0.0, 1.0)
+        ss = b.spacing_min + fr * (top - b.spacing_min)[:, None]
+        ns = np.repeat(n[:, None], N_CANDIDATES, axis=1)
+        t = hard_terms(
+            jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.hard, setup.obj_hard
+        )
+        pick = choose(np.asarray(t.objective), mx.status(t.metrics))
+        rows = np.arange(len(ks))
+        designs = np.stack([ks[rows, pick], ns[rows, pick], ss[rows, pick]], axis=1)
+        winners = jax.tree_util.tree_map(lambda a, r=rows, p=pick: np.asarray(a)[r, p], t)
     return designs, winners

@@ -2,7 +2,7 @@
 
 run.json        settings and the baselines (what --resume needs)
 config.toml     the configuration the run started from, trim solved
-checkpoint.npz  z, Adam state, best design so far, step
+checkpoint.npz  z, Adam state, best design so far, step, the screen's best designs
 history.csv     one row per step (and weight, for a Pareto front)
 best.toml       the final integer design as a full config (hard contact)
 result.json     its hard-mode J, design and §9 metrics
@@ -70,6 +70,8 @@ def save_checkpoint(out: Path, state: State, *, pareto_weights=None) -> None:
     arrays = {f"opt_{i}": np.asarray(a) for i, a in enumerate(leaves)}
     arrays.update(step=np.asarray(state.step), z=state.z, best_z=state.best_z,
                   best_objective=state.best_objective)  # fmt: skip
+    if state.screen is not None:
+        arrays["screen"] = state.screen
     write_history(out / "history.csv", state.history, pareto_weights=pareto_weights)
     atomic_write(out / "checkpoint.npz", lambda f: np.savez(f, **arrays))
 
@@ -84,4 +86,5 @@ def load_checkpoint(out: Path, template: State, *, pareto_weights=None) -> State
     step = int(data["step"])
     history = [r for r in read_history(out / "history.csv", pareto_weights=pareto_weights)
                if r[1] < step]  # fmt: skip
-    return State(step, data["z"], opt_state, data["best_z"], data["best_objective"], history)
+    return State(step, data["z"], opt_state, data["best_z"], data["best_objective"], history,
+                 data.get("screen"))  # fmt: skip

@@ -18,6 +18,7 @@ from optimize import cli, loop
 from optimize import design as dz
 from optimize import objective as ob
 from sepjax import cli as sepjax_cli
+from sepjax import metrics as mx
 from sepjax.case import prepare
 from sepjax.config import Config
 
@@ -41,11 +42,6 @@ def w05(tmp_path_factory):
 
 
 @W05
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 12: on the calibrated defaults the optimiser's final design scores "
-    "J = 0.745 against 0.461 for the best point of the 5 x 5 x 5 grid",
-)
 def test_final_integer_design_is_within_one_percent_of_the_best_grid_point(w05, short_params):
     result = json.loads((w05 / "result.json").read_text())
     setup, _ = loop.prepare(short_params, [0.5])
@@ -57,13 +53,13 @@ def test_final_integer_design_is_within_one_percent_of_the_best_grid_point(w05, 
     ss = b.spacing_min + ff * (b.spacing_max(nn) - b.spacing_min)
     # In blocks of the (1, 5) shape round_counts compiled for the w05 run, so the
     # grid reuses that program: 25 blocks of 5 hard-mode designs.
-    j = np.concatenate([
-        np.asarray(loop.hard_terms(*(jnp.asarray(a[None, i : i + 5]) for a in (kk, nn, ss)),
-                                   setup.hard, setup.obj_hard).objective)[0]
-        for i in range(0, len(kk), 5)
-    ])  # fmt: skip
-    assert j.shape == (125,)
-    assert result["objective"] <= 1.01 * np.nanmin(j)
+    blocks = [loop.hard_terms(*(jnp.asarray(a[None, i : i + 5]) for a in (kk, nn, ss)),
+                              setup.hard, setup.obj_hard) for i in range(0, len(kk), 5)]  # fmt: skip
+    j = np.concatenate([np.asarray(t.objective)[0] for t in blocks])
+    valid = np.concatenate([mx.status(t.metrics)[0] for t in blocks]) == mx.OK
+    assert j.shape == (125,) and valid.sum() > 30  # 42 of the 125 separate cleanly
+    assert result["objective"] <= 1.01 * np.min(j[valid])  # the best valid grid point
+    assert result["metrics"]["valid"]
     assert isinstance(result["design"]["count"], int)
     assert result["contact"] == "hard" and result["objective"] < 1.0  # better than the config's own
 
@@ -73,7 +69,12 @@ def test_outputs_are_complete_and_best_toml_reproduces_the_result(w05, tmp_path)
     rows = list(csv.DictReader(open(w05 / "history.csv")))
     assert list(rows[0]) == list(loop.HISTORY_COLUMNS)
     assert [int(r["step"]) for r in rows] == list(range(12))
-    assert float(rows[0]["objective"]) == pytest.approx(1.0, abs=1e-12)  # baseline start
+    # Step 0 is the screen's best design (held a little inside the box), not the config's.
+    with np.load(w05 / "checkpoint.npz") as f:
+        screened = f["screen"][0]
+    assert float(rows[0]["stiffness"]) == pytest.approx(screened[0], rel=1e-9)
+    assert abs(float(rows[0]["count"]) - screened[1]) <= 0.02 * 38 + 1e-9
+    assert np.isfinite(float(rows[0]["objective"]))
     for name in ("objective.png", "design.png", "best.toml", "result.json"):
         assert (w05 / name).stat().st_size > 0
     result = json.loads((w05 / "result.json").read_text())
