@@ -75,11 +75,13 @@ def learning_rate(step: int, lr: float, steps: int) -> float:
 
 def _one(z, state, lr, params, obj, bounds):
     t, g = ob.value_and_grad_z(z, bounds, params, obj)
-    # A non-finite evaluation leaves the design where it is (a status, not a crash).
+    # A non-finite evaluation is a status, not a crash: the design and Adam's
+    # moments and count stay as they were (a zeroed gradient would still let the
+    # momentum move the design).
     ok = jnp.isfinite(t.objective) & jnp.all(jnp.isfinite(g))
-    g = jnp.where(ok, g, 0.0)
-    upd, new_state = ADAM.update(g, state, z)
-    return z - lr * upd, new_state, t
+    upd, new_state = ADAM.update(jnp.where(ok, g, 0.0), state, z)
+    new_state = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), new_state, state)
+    return jnp.where(ok, z - lr * upd, z), new_state, t
 
 
 # step(z (K, 3), adam state, lr, params, obj (K,), bounds) → (z', state', Terms at z)

@@ -102,6 +102,22 @@ def test_a_second_step_does_not_recompile(short_params):
     assert state.step == 2 and len(state.history) == 2
 
 
+@W05
+def test_a_non_finite_step_leaves_the_design_and_the_adam_state_unchanged(short_params):
+    import jax
+
+    setup, _ = loop.prepare(short_params, [0.5])
+    state = loop.advance(loop.initial_state(setup), setup, 0.1, 10)  # moments now non-zero
+    o = setup.obj_smooth
+    bad = ob.Objective(o.weight, o.pitch_ref * np.nan, o.load_ref, o.tau_pitch, o.tau_load)
+    z, opt, t = loop.step(jnp.asarray(state.z), state.opt_state, 0.1, setup.smooth, bad,
+                          setup.bounds)  # fmt: skip
+    assert not np.isfinite(np.asarray(t.objective)).any()
+    np.testing.assert_array_equal(np.asarray(z), state.z)
+    leaves = zip(jax.tree_util.tree_leaves(opt), jax.tree_util.tree_leaves(state.opt_state))
+    assert all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in leaves)  # count too
+
+
 # --evaluate compiles the objective tests' value_and_grad program: share their worker.
 @pytest.mark.xdist_group("objective-gradient")
 def test_evaluate_prints_j_and_the_physical_gradient(capsys, short_params):
