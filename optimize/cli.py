@@ -225,6 +225,7 @@ def _finish(out, s, setup, state, interrupted, *, plots=True):
             "metrics": _metrics_row(winners, i, params),
             "steps": state.step, "interrupted": interrupted, "contact": "hard",
         })  # fmt: skip
+    results = _keep_better_on_disk(out, results)
     if not s["pareto"]:
         r = results[0]
         d = r["design"]
@@ -246,6 +247,26 @@ def _finish(out, s, setup, state, interrupted, *, plots=True):
 
         pl.history_plots(out, state.history)
     print(f"wrote {out}/")
+
+
+def _keep_better_on_disk(out, results):
+    """A resumed run never replaces a better valid design already in result.json."""
+    path = out / "result.json"
+    if not path.is_file():
+        return results
+    old = store.read_json(path)
+    old = old.get("front", [old])
+    by_weight = {float(r["weight"]): r for r in old if "objective" in r}
+    kept = []
+    for r in results:
+        o = by_weight.get(r["weight"])
+        if o is not None and o["metrics"].get("valid", True) and o["objective"] < r["objective"]:
+            print(f"optimize: weight {r['weight']:g}: keeping the design already in {path} "
+                  f"(hard-mode J {o['objective']:.5g} against {r['objective']:.5g} now)",
+                  file=sys.stderr)  # fmt: skip
+            r = o
+        kept.append(r)
+    return kept
 
 
 def _write_pareto(out, results, setup, plots):

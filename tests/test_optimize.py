@@ -175,7 +175,15 @@ def test_ctrl_c_keeps_the_best_design_and_resume_continues(tmp_path, monkeypatch
     assert cli.main(["--resume", str(out), "--no-plots"]) == 0
     rows = list(csv.DictReader(open(out / "history.csv")))
     assert [int(r["step"]) for r in rows] == list(range(8))
-    assert json.loads((out / "result.json").read_text())["steps"] == 8
+    resumed = json.loads((out / "result.json").read_text())
+    assert resumed["objective"] <= result["objective"]  # never a worse design on disk
+    # A result.json better than anything the run finds is kept, and best.toml with it.
+    result["objective"] = -1.0
+    (out / "result.json").write_text(json.dumps(result))
+    best = (out / "best.toml").read_text()
+    assert cli.main(["--resume", str(out), "--steps", "9", "--no-plots"]) == 0
+    assert json.loads((out / "result.json").read_text())["objective"] == -1.0
+    assert (out / "best.toml").read_text() == best
 
 
 @W05  # after the w05 run, so the subprocess finds its programs in the persistent cache
