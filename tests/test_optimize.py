@@ -167,7 +167,10 @@ def test_ctrl_c_keeps_the_best_design_and_resume_continues(tmp_path, monkeypatch
         return real(state, *a)
 
     monkeypatch.setattr(loop, "advance", interrupt_at_4)
-    assert run("--weight", "0.5", "--steps", "8", "--out", str(out), "--no-plots") == 130
+    assert (
+        run("--weight", "0.5", "--steps", "8", "--screen", "0", "--out", str(out), "--no-plots")
+        == 130
+    )
     result = json.loads((out / "result.json").read_text())
     assert result["interrupted"] and result["steps"] == 4
     assert (out / "best.toml").is_file()
@@ -177,20 +180,21 @@ def test_ctrl_c_keeps_the_best_design_and_resume_continues(tmp_path, monkeypatch
     assert [int(r["step"]) for r in rows] == list(range(8))
     resumed = json.loads((out / "result.json").read_text())
     assert resumed["objective"] <= result["objective"]  # never a worse design on disk
-    # A result.json better than anything the run finds is kept, and best.toml with it.
+    # A result.json better than anything the run finds is kept, best.toml its design.
     result["objective"] = -1.0
     (out / "result.json").write_text(json.dumps(result))
-    best = (out / "best.toml").read_text()
     assert cli.main(["--resume", str(out), "--steps", "9", "--no-plots"]) == 0
     assert json.loads((out / "result.json").read_text())["objective"] == -1.0
-    assert (out / "best.toml").read_text() == best
+    best = tomllib.loads((out / "best.toml").read_text())["gaskets"]
+    assert best["count"] == result["design"]["count"]
+    assert best["stiffness"] == result["design"]["stiffness"]
 
 
 @W05  # after the w05 run, so the subprocess finds its programs in the persistent cache
 def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "optimize", "--weight", "0.5", "--steps", "400",
-           "--checkpoint-every", "2", "--out", str(out), "--no-plots", *SETS]  # fmt: skip
+           "--checkpoint-every", "2", "--screen", "0", "--out", str(out), "--no-plots", *SETS]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 240
     try:
