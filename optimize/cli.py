@@ -112,6 +112,8 @@ def _evaluate(a) -> int:
     smooth = ob.with_mode(base, "smooth")
     d = parse_design(a.design, base)
     try:
+        if a.design:  # the optimiser's box (the config's own design may lie outside it)
+            dz.check_inside(d, dz.Bounds.for_params(base))
         dz.apply(smooth, d)  # concrete: the one-line range checks of Params
     except ValueError as e:
         raise ConfigError(f"--design: {e}") from None

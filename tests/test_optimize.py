@@ -145,7 +145,15 @@ def test_evaluate_prints_j_and_the_physical_gradient(capsys, short_params):
         (["--weight", "1.5", "--out", "x"], "--weight = 1.5: must be in [0, 1]"),
         (["--weight", "0.5", "--steps", "0"], "--steps = 0: must be an integer >= 1"),
         (["--out", "x"], "--weight: required"),
-        (["--weight", "0.5", "--evaluate", "--design", "count=50"], "gaskets.count = 50.0"),
+        (
+            ["--weight", "0.5", "--evaluate", "--design", "count=50"],
+            "--design: count = 50.0: must be in [2, 40]",
+        ),
+        (
+            ["--weight", "0.5", "--evaluate", "--design", "stiffness=1e9"],
+            "--design: stiffness = 1000000000.0: must be in [50000, 5e+06] N/m",
+        ),
+        (["--weight", "0.5", "--screen", "-1"], "--screen = -1: must be an integer >= 0"),
         (["--weight", "0.5", "--evaluate", "--design", "colour=1"], "unknown"),
         (["--resume", "/nonexistent"], "--resume /nonexistent: no run.json"),
     ],
