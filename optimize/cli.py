@@ -185,20 +185,30 @@ def _optimize(a) -> int:
     from tqdm.auto import tqdm
 
     interrupted = False
-    bar = tqdm(total=total, initial=state.step, unit="step", desc="optimize")
+    bar = None
+    k = len(s["weights"])
+    p0 = np.degrees(np.asarray(setup.obj_smooth.pitch_ref))
+    f0 = np.asarray(setup.obj_smooth.load_ref) / 1e3
     try:
         while state.step < total:
             state = loop.advance(state, setup, s["lr"], s["steps"])
-            row = state.history[-len(s["weights"])]
-            bar.set_postfix(J=f"{row[2]:.4f}", pitch=f"{row[3]:.4f}", load=f"{row[4]:.4f}")
-            bar.update(1)
+            if bar is None:  # the first step compiled: the bar's clock starts after it
+                bar = tqdm(total=total, initial=state.step, unit="step", desc="optimize")
+            else:
+                bar.update(1)
+            # smooth J, and its smooth maxima in physical units, for every weight
+            labels = [""] if k == 1 else [f"w={w:g} " for w in s["weights"]]
+            bar.set_postfix_str(" | ".join(
+                f"{labels[i]}J={r[2]:.4f} pitch={r[3] * p0[i]:.3f}° load={r[4] * f0[i]:.2f} kN"
+                for i, r in enumerate(state.history[-k:])))  # fmt: skip
             if state.step % s["checkpoint_every"] == 0:
                 store.save_checkpoint(out, state, pareto_weights=pw)
     except KeyboardInterrupt:
         interrupted = True
         print("\noptimize: interrupted; keeping the best design so far", file=sys.stderr)
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
     store.save_checkpoint(out, state, pareto_weights=pw)
     _finish(out, s, setup, state, interrupted, plots=not a.no_plots)
     return 130 if interrupted else 0
