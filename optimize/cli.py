@@ -220,7 +220,12 @@ def _metrics_row(terms, i, params) -> dict:
 
 
 def _finish(out, s, setup, state, interrupted, *, plots=True):
-    designs, winners = loop.polish(setup, *loop.round_counts(state, setup))
+    designs, searched = loop.polish(setup, *loop.round_counts(state, setup))
+    winners = loop.verify(setup, designs)
+    moved = np.abs(np.asarray(winners.objective) - np.asarray(searched.objective))
+    if np.any(moved > 1e-9):  # stage 2 is the same run: J should not move
+        print(f"optimize: warning: the full run moves J by up to {moved.max():.3g} from the "
+              "shortened search's value", file=sys.stderr)  # fmt: skip
     results = []
     for i, w in enumerate(s["weights"]):
         k, n, sp = (float(v) for v in designs[i])

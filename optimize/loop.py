@@ -28,33 +28,60 @@ class Setup(NamedTuple):
     """Everything fixed for one optimisation."""
 
     base: object  # Params: the config's own design, trim solved
-    smooth: object  # smooth contact, relaxed count (gradients)
-    hard: object  # hard contact, integer counts (final designs)
+    smooth: object  # smooth contact, relaxed count (gradients), the search's run length
+    hard: object  # hard contact, integer counts, the full run (final designs)
     bounds: dz.Bounds
     obj_smooth: ob.Objective  # weight batched as (K,) for a Pareto front
     obj_hard: ob.Objective
+    search: object  # hard contact, the search's run length (screen, rounding, polish)
+
+
+# J reads stage 2 only, which ends at the exit, so the search's rollouts stop
+# this fraction of the baseline's exit time after it. On the default case every
+# design of the dense grid exits within 0.05 % of the others; a design that
+# has not exited by then is reported no_exit (infeasible), never mis-scored.
+# The final designs are verified on the full run (``verify``).
+SEARCH_MARGIN = 0.05
+
+
+def search_steps(base, exit_time: float) -> int:
+    """The search's step count: past ``exit_time`` [s] by SEARCH_MARGIN, whole saved blocks."""
+    sim = base.sim
+    if not np.isfinite(exit_time):
+        return sim.n_steps
+    n = np.ceil(exit_time * (1 + SEARCH_MARGIN) / float(sim.dt) / sim.save_every) * sim.save_every
+    return int(min(n, sim.n_steps))
 
 
 def prepare(base, weights, *, count_width=0.25, temperature=ob.DEFAULT_TEMPERATURE, refs=None):
     """Baselines of both modes for ``base`` (one per call; weights only rescale J).
 
-    ``refs`` = (P₀ smooth, F₀ smooth, P₀ hard, F₀ hard, τ_P, τ_F) skips the
-    baseline rollouts (used on resume so the objective is bit-identical).
+    ``refs`` = (P₀ smooth, F₀ smooth, P₀ hard, F₀ hard, τ_P, τ_F, search steps)
+    skips the baseline rollouts (used on resume so the objective is bit-identical).
     """
     base = base.replace(gaskets=base.gaskets.replace(count_width=count_width))
+    hard = ob.with_mode(base, "hard")
     if refs is None:
         s = ob.baseline(base, 0.5, temperature=temperature, contact="smooth")
         h = ob.baseline(base, 0.5, temperature=temperature, contact="hard")
-        refs = (s.pitch_ref, s.load_ref, h.pitch_ref, h.load_ref, s.tau_pitch, s.tau_load)
+        exit_time = float(ob.evaluate(dz.of_params(base), hard, h).metrics.exit_time)
+        refs = (s.pitch_ref, s.load_ref, h.pitch_ref, h.load_ref, s.tau_pitch, s.tau_load,
+                search_steps(base, exit_time))  # fmt: skip
+    if len(refs) == 6:  # a run.json from before the shortened search
+        refs = (*refs, base.sim.n_steps)
     w = jnp.asarray(weights, jnp.float64)
     ones = jnp.ones_like(w)
-    ps, fs, ph, fh, tp, tf = (float(r) for r in refs)
+    ps, fs, ph, fh, tp, tf = (float(r) for r in refs[:6])
+    n = int(refs[6])
 
     def obj(p, f):
         return ob.Objective(w, p * ones, f * ones, tp * ones, tf * ones)
 
-    return Setup(base, ob.with_mode(base, "smooth"), ob.with_mode(base, "hard"),
-                 dz.Bounds.for_params(base), obj(ps, fs), obj(ph, fh)), refs  # fmt: skip
+    def cut(p):
+        return p.replace(sim=p.sim.replace(n_steps=n))
+
+    return Setup(base, cut(ob.with_mode(base, "smooth")), hard, dz.Bounds.for_params(base),
+                 obj(ps, fs), obj(ph, fh), cut(hard)), refs  # fmt: skip
 
 
 ADAM = optax.scale_by_adam()
@@ -165,7 +192,7 @@ def screen(setup: Setup, n: int, seed: int = 0):
     pitch, load, pen, status = [], [], [], []
     for lo in range(0, len(padded), block):
         part = padded[lo : lo + block].reshape(k, N_CANDIDATES, 3)
-        t = hard_terms(*(jnp.asarray(part[..., i]) for i in range(3)), setup.hard, setup.obj_hard)
+        t = hard_terms(*(jnp.asarray(part[..., i]) for i in range(3)), setup.search, setup.obj_hard)
         pitch.append(np.asarray(t.pitch_term).ravel())
         load.append(np.asarray(t.load_term).ravel())
         pen.append(np.asarray(t.penalty).ravel())
@@ -250,7 +277,7 @@ def round_counts(state: State, setup: Setup):
     ns = np.concatenate([ns, base[:, 1:2]], axis=1)
     ss = np.concatenate([ss, base[:, 2:]], axis=1)
     assert ks.shape[1] == N_CANDIDATES
-    t = hard_terms(jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.hard, setup.obj_hard)
+    t = hard_terms(jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.search, setup.obj_hard)
     pick = choose(np.asarray(t.objective), mx.status(t.metrics))
     rows = np.arange(len(ks))
     designs = np.stack([ks[rows, pick], ns[rows, pick], ss[rows, pick]], axis=1)
@@ -281,10 +308,18 @@ def polish(setup: Setup, designs, winners, rounds: int = POLISH_ROUNDS):
         ss = b.spacing_min + fr * (top - b.spacing_min)[:, None]
         ns = np.repeat(n[:, None], N_CANDIDATES, axis=1)
         t = hard_terms(
-            jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.hard, setup.obj_hard
+            jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.search, setup.obj_hard
         )
         pick = choose(np.asarray(t.objective), mx.status(t.metrics))
         rows = np.arange(len(ks))
         designs = np.stack([ks[rows, pick], ns[rows, pick], ss[rows, pick]], axis=1)
         winners = jax.tree_util.tree_map(lambda a, r=rows, p=pick: np.asarray(a)[r, p], t)
     return designs, winners
+
+
+def verify(setup: Setup, designs):
+    """Hard-mode Terms of the final designs (K, 3) on the full run (the search
+    ran shortened); in the (K, N_CANDIDATES) block ``paper_cases`` uses too."""
+    blocks = [np.repeat(np.asarray(designs)[:, i : i + 1], N_CANDIDATES, axis=1) for i in range(3)]
+    t = hard_terms(*(jnp.asarray(b) for b in blocks), setup.hard, setup.obj_hard)
+    return jax.tree_util.tree_map(lambda a: np.asarray(a)[:, 0], t)
