@@ -262,7 +262,7 @@ def _finish(out, s, setup, state, interrupted, *, plots=True):
     if plots:
         from optimize import plots as pl
 
-        pl.history_plots(out, state.history)
+        pl.history_plots(out, state.history, final_hard=results[0]["objective"])
     print(f"wrote {out}/")
 
 

@@ -18,8 +18,9 @@ def _plt():
     return plt
 
 
-def history_plots(out: Path, history) -> None:
-    """objective.png (J, P/P₀, F/F₀ against step) and design.png (k_e, n, Δl against step)."""
+def history_plots(out: Path, history, final_hard: float | None = None) -> None:
+    """objective.png (J, P/P₀, F/F₀ against step; the final integer design's
+    hard-mode J beside them) and design.png (k_e, n, Δl against step)."""
     plt = _plt()
     h = np.array([r[1:] for r in history if r[0] == 0], dtype=float)
     if len(h) == 0:
@@ -29,8 +30,11 @@ def history_plots(out: Path, history) -> None:
     ax.plot(step, h[:, 1], label="J")
     ax.plot(step, h[:, 2], "--", label="pitch term P/P₀")
     ax.plot(step, h[:, 3], ":", label="load term F/F₀")
+    if final_hard is not None:
+        ax.plot(step[-1], final_hard, "*", ms=12, color="k",
+                label=f"final integer design, hard mode: J = {final_hard:.4g}")  # fmt: skip
     ax.set_xlabel("step")
-    ax.set_ylabel("smooth-mode objective")
+    ax.set_ylabel("objective (smooth mode, relaxed count)")
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
