@@ -128,9 +128,10 @@ class State:
     screen: np.ndarray | None = None  # (K, 3) best screened design per weight (k_e, n, Δl)
 
 
-# Designs the global phase screens by default (plus the config's own): on the
-# shortened test case 40 hard runs take about 2 s after compilation, and the
-# rounding's compiled block serves them, so the screen adds no program.
+# Interior designs the global phase screens by default, beside the config's own
+# and one per integer count on the full-spread face: 64 designs on the default
+# bounds, 6 s on the shortened test case and 12 s on the default case, compile
+# included; the rounding's compiled block serves them, so no program is added.
 SCREEN = 24
 
 # Keep a start this far inside the box (in σ units), so the sigmoid map's
@@ -199,7 +200,7 @@ def screen(setup: Setup, n: int, seed: int = 0):
         status.append(mx.status(t.metrics).ravel())
     m = len(designs)
     pitch, load, pen, status = (np.concatenate(a)[:m] for a in (pitch, load, pen, status))
-    j = w[:, None] * pitch + (1 - w[:, None]) * load + pen  # (K, m)
+    j = ob.combine(w[:, None], pitch, load, pen)  # (K, m): the weights' J of every design
     pick = choose(j, np.broadcast_to(status, j.shape))
     return designs[pick], j[np.arange(k), pick]
 

@@ -82,8 +82,12 @@ def terms(d: dz.Design, params, obj: Objective) -> Terms:
     m = rollout(p, temperature=obj.temperature).metrics
     pitch, load = m.soft_pitch / obj.pitch_ref, m.soft_load / obj.load_ref
     pen = penalty(m, d, p)
-    j = obj.weight * pitch + (1 - obj.weight) * load + pen
-    return Terms(j, pitch, load, pen, m)
+    return Terms(combine(obj.weight, pitch, load, pen), pitch, load, pen, m)
+
+
+def combine(weight, pitch_term, load_term, penalty):
+    """J = w · P/P₀ + (1 − w) · F/F₀ + penalties (MODEL.md §9); broadcasts."""
+    return weight * pitch_term + (1 - weight) * load_term + penalty
 
 
 def value_and_grad(d: dz.Design, params, obj: Objective):

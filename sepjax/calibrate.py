@@ -574,7 +574,8 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
             return np.where(np.isfinite(r), r, 1e6)
 
         def jac(u):
-            return np.where(np.isfinite(both(u)[1]), both(u)[1], 0.0)
+            j = both(u)[1]
+            return np.where(np.isfinite(j), j, 0.0)
 
         sol = least_squares(fun, pts[i], jac=jac, bounds=(0.0, 1.0), method="trf",
                             max_nfev=spec.max_iterations, xtol=1e-6, ftol=1e-6, gtol=1e-8)  # fmt: skip
