@@ -556,10 +556,12 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
     last: dict = {}
 
     def both(u):
+        """(metric values, residuals, their Jacobian) at u, from the one program."""
         key = np.asarray(u, np.float64).tobytes()
         if key not in last:
             last.clear()
-            last[key] = smooth.residual_and_jacobian(u)
+            values, jac = smooth.values_and_jacobian(jnp.asarray(u))
+            last[key] = (np.asarray(values), *residuals(spec, values, jac))
         return last[key]
 
     for si, i in enumerate(order):
@@ -567,14 +569,14 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
 
         def fun(u, si=si, state=state):
             state["n"] += 1
-            r = both(u)[0]
+            r = both(u)[1]
             log(
                 f"start {si + 1}/{len(order)}, evaluation {state['n']}: cost {cost(r):.4g} (smooth)"
             )
             return np.where(np.isfinite(r), r, 1e6)
 
         def jac(u):
-            j = both(u)[1]
+            j = both(u)[2]
             return np.where(np.isfinite(j), j, 0.0)
 
         sol = least_squares(fun, pts[i], jac=jac, bounds=(0.0, 1.0), method="trf",
@@ -593,11 +595,11 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
     full_smooth = problem(False, "smooth")
     v_hard = np.asarray(full_hard.batch_values(jnp.asarray(np.repeat(u[None], block, 0))))[0]
     if full_smooth is smooth:  # no [calibrate.search]: the compiled Jacobian serves
-        v_smooth = np.asarray(smooth.values_and_jacobian(jnp.asarray(u))[0])
+        v_smooth = both(u)[0]
     else:
         v_smooth = np.asarray(full_smooth.values(jnp.asarray(u)))
     r_hard, r_smooth = residuals(spec, v_hard), residuals(spec, v_smooth)
-    _, jac = both(u)
+    jac = both(u)[2]
     sv = np.linalg.svd(jac, compute_uv=False) if np.all(np.isfinite(jac)) else np.array([np.nan])
     x = full_hard.physical(u)
     # Traced (no validation of the half-updated intermediate states), then concrete.

@@ -7,6 +7,7 @@ import datetime as _dt
 import json
 import math
 import sys
+from collections import Counter
 from pathlib import Path
 
 import jax
@@ -294,10 +295,7 @@ def _sweep_cmd(args) -> int:
 
 
 def _warn_statuses(table):
-    counts = {}
-    for r in table:
-        counts[r["status"]] = counts.get(r["status"], 0) + 1
-    bad = {k: v for k, v in counts.items() if k != "ok"}
+    bad = Counter(r["status"] for r in table if r["status"] != "ok")
     if bad:
         what = ", ".join(f"{v} {k}" for k, v in sorted(bad.items()))
         print(f"sepjax: warning: {sum(bad.values())} of {len(table)} runs are not valid "

@@ -62,12 +62,13 @@ def stage_lines(ax, t, st):
                     rotation=90, va="top", ha="right", fontsize=7, color="0.4")  # fmt: skip
 
 
-def gasket_colours(ax_or_fig, axes, n: int):
-    """A viridis colour per gasket 1..n (bottom first) and a colourbar naming them."""
+def gasket_colours(fig, axes, n: int):
+    """A viridis colour per gasket 1..n (bottom first) and a colourbar on ``fig``
+    beside ``axes`` naming them."""
     cmap = plt.get_cmap("viridis", n)
     norm = matplotlib.colors.BoundaryNorm(np.arange(0.5, n + 1.5), n)
     sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
-    bar = ax_or_fig.colorbar(sm, ax=axes, label="gasket (1 = bottom)")
+    bar = fig.colorbar(sm, ax=axes, label="gasket (1 = bottom)")
     bar.set_ticks(np.unique(np.linspace(1, n, min(n, 6)).round()))
     return [cmap(i) for i in range(n)]
 
