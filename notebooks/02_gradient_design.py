@@ -15,7 +15,7 @@
 # %% [markdown]
 # # Gradient-based gasket design
 #
-# J = w·P/P₀ + (1 − w)·F/F₀ + penalties, with P and F smooth maxima over stage 2 (MODEL.md §9). We check the gradient against finite differences, then run a few Adam steps and round the count in hard mode.
+# J = w·P/P₀ + (1 − w)·F/F₀ + penalties, with P and F smooth maxima over stage 2 (MODEL.md §9). We check the gradient against finite differences, then run the optimiser's three phases: a hard-mode screen of integer designs, Adam on (k_e, Δl) at the screened integer count, and a hard-mode finish.
 
 # %%
 import os
@@ -58,11 +58,17 @@ assert abs(fd / float(grad.stiffness) - 1) < 1e-4
 from optimize import loop
 
 setup, _ = loop.prepare(base, [0.5])
-state = loop.initial_state(setup)
-steps = 8 if SMALL else 60
+start, j_screen = loop.screen(setup, 4 if SMALL else loop.SCREEN)
+print('screened best', start[0], ' hard-mode J', float(j_screen[0]))
+state = loop.initial_state(setup, start)
+steps = 8 if SMALL else loop.STEPS
 for _ in range(steps):
     state = loop.advance(state, setup, 0.1, steps)
 h = np.array([r[1:] for r in state.history])
-plt.plot(h[:, 0], h[:, 1], 'o-'); plt.xlabel('step'); plt.ylabel('smooth J')
-designs, winners = loop.round_counts(state, setup)
+plt.plot(h[:, 0], h[:, 1], 'o-', label=f'smooth J at n = {state.count[0]:.0f}')
+designs, winners, _ = loop.candidates(state, setup)
+designs, winners = loop.polish(setup, designs, winners)
+plt.axhline(float(winners.objective[0]), color='k', ls='--', label='final design, hard mode')
+plt.xlabel('step'); plt.ylabel('J'); plt.legend()
 print('integer design', designs[0], ' hard-mode J', float(winners.objective[0]))
+assert float(winners.objective[0]) <= float(j_screen[0])  # the finish keeps the screen's best

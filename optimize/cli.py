@@ -25,7 +25,7 @@ from optimize import loop, store
 from optimize import objective as ob
 from sepjax import metrics as mx
 from sepjax.case import prepare
-from sepjax.cli import EXIT_USAGE, FORCE_HELP, out_dir
+from sepjax.cli import EXIT_USAGE, FORCE_HELP, out_dir, setup_process
 from sepjax.config import Config, ConfigError, as_run
 from sepjax.files import write_json, write_text
 from sepjax.keys import must
@@ -41,7 +41,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--set", dest="overrides", action="append", default=[],
                     metavar="SECTION.KEY=VALUE", help="override one config key (repeatable)")  # fmt: skip
     ap.add_argument("--weight", type=float, help="w in [0, 1]: 1 weighs pitch only, 0 load only")
-    ap.add_argument("--steps", type=int, help="optimiser steps (default 100)")
+    ap.add_argument("--steps", type=int, help=f"Adam steps (default {loop.STEPS})")
     ap.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
     ap.add_argument("--force", action="store_true", help=FORCE_HELP)
     ap.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR")
@@ -52,7 +52,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--lr", type=float, default=0.1,
                     help="Adam step size on the unconstrained design (default 0.1)")  # fmt: skip
     ap.add_argument("--count-width", type=float, default=0.25,
-                    help="τ_n of the relaxed count (MODEL.md §8, default 0.25)")  # fmt: skip
+                    help="with --evaluate: τ_n of the relaxed count, for ∂J/∂n "
+                    "(MODEL.md §8, default 0.25)")  # fmt: skip
     ap.add_argument("--temperature", type=float, default=ob.DEFAULT_TEMPERATURE,
                     help="smooth-max temperature as a fraction of the baseline maxima (default 0.01)")  # fmt: skip
     ap.add_argument("--screen", type=int, default=loop.SCREEN, metavar="N",
@@ -138,7 +139,7 @@ def _evaluate(a) -> int:
 def _settings(a, weights, refs, steps) -> dict:
     return {"weights": [float(w) for w in weights], "pareto": a.pareto is not None,
             "screen": a.screen,
-            "steps": steps, "lr": a.lr, "count_width": a.count_width,
+            "steps": steps, "lr": a.lr,
             "temperature": a.temperature, "checkpoint_every": a.checkpoint_every,
             "refs": [float(r) for r in refs], "optimizer": "adam (optax.scale_by_adam), cosine-decayed step size"}  # fmt: skip
 
@@ -151,7 +152,9 @@ def _start(a):
             raise ConfigError(f"--resume {out}: no run.json and checkpoint.npz there")
         s = store.read_json(out / "run.json")
         base, _ = prepare(Config.load(out / "config.toml"))
-        setup, _ = loop.prepare(base, s["weights"], count_width=s["count_width"], refs=s["refs"])
+        if len(s["refs"]) != 7:
+            raise ConfigError(f"--resume {out}: written by an older optimiser; start a new run")
+        setup, _ = loop.prepare(base, s["weights"], refs=s["refs"])
         pw = s["weights"] if s["pareto"] else None
         state = store.load_checkpoint(out, loop.initial_state(setup), pareto_weights=pw)
         if a.steps is not None:
@@ -161,8 +164,8 @@ def _start(a):
     base, _ = prepare(cfg)
     out = out_dir(a.out, a.force)
     weights = np.linspace(0, 1, a.pareto) if a.pareto is not None else [a.weight]
-    steps = a.steps or 100
-    setup, refs = loop.prepare(base, weights, count_width=a.count_width, temperature=a.temperature)
+    steps = a.steps or loop.STEPS
+    setup, refs = loop.prepare(base, weights, temperature=a.temperature)
     out.mkdir(parents=True, exist_ok=True)
     s = _settings(a, weights, refs, steps)
     store.write_toml(out / "config.toml", as_run(base))
@@ -220,12 +223,14 @@ def _metrics_row(terms, i, params) -> dict:
 
 
 def _finish(out, s, setup, state, interrupted, *, plots=True):
-    designs, searched = loop.polish(setup, *loop.round_counts(state, setup))
+    designs, searched, tried = loop.candidates(state, setup)
+    designs, searched = loop.polish(setup, designs, searched)
     winners = loop.verify(setup, designs)
     moved = np.abs(np.asarray(winners.objective) - np.asarray(searched.objective))
     if np.any(moved > 1e-9):  # stage 2 is the same run: J should not move
         print(f"optimize: warning: the full run moves J by up to {moved.max():.3g} from the "
               "shortened search's value", file=sys.stderr)  # fmt: skip
+    best_smooth = loop.designs_of(state.best_z, state.count, setup.bounds)
     results = []
     for i, w in enumerate(s["weights"]):
         k, n, sp = (float(v) for v in designs[i])
@@ -237,8 +242,8 @@ def _finish(out, s, setup, state, interrupted, *, plots=True):
             "load_term": float(winners.load_term[i]),
             "penalty": float(winners.penalty[i]),
             "design": {"stiffness": k, "count": int(round(n)), "spacing": sp},
-            "relaxed": {"objective_smooth": float(state.best_objective[i]),
-                        "design": dz.from_unconstrained(state.best_z[i], setup.bounds).as_dict()},
+            "smooth": {"objective": float(state.best_objective[i]),
+                       "design": dz.Design(*best_smooth[i]).as_dict()},
             "metrics": _metrics_row(winners, i, params),
             "steps": state.step, "interrupted": interrupted, "contact": "hard",
         })  # fmt: skip
@@ -262,8 +267,20 @@ def _finish(out, s, setup, state, interrupted, *, plots=True):
     if plots:
         from optimize import plots as pl
 
-        pl.history_plots(out, state.history, final_hard=results[0]["objective"])
+        pl.history_plots(out, state.history, hard=_hard_marks(state, tried[0], results[0]))
     print(f"wrote {out}/")
+
+
+def _hard_marks(state, tried, result) -> list:
+    """(step, hard J, label) of the first weight's integer designs for objective.png:
+    Adam's start, best and last design (from ``candidates``) and the final one."""
+    rows = [r for r in state.history if r[0] == 0]
+    if not rows:
+        return [(0, result["objective"], "final design")]
+    best = min((r for r in rows if np.isfinite(r[2])), key=lambda r: r[2], default=rows[-1])
+    return [(rows[0][1], tried[2], "start"), (best[1], tried[0], "Adam's best"),
+            (rows[-1][1], tried[1], "Adam's last"),
+            (rows[-1][1], result["objective"], "final (after the polish, full run)")]  # fmt: skip
 
 
 def _keep_better_on_disk(out, results):
@@ -312,7 +329,7 @@ def paper_cases(setup) -> list[dict]:
     n = 20.0
     sp = float(derive(base.replace(gaskets=base.gaskets.replace(count=n)), ["gaskets.spacing"],
                       concrete=True)["gaskets"].spacing)  # fmt: skip
-    # In the (weights, N_CANDIDATES) block round_counts compiled: no new program.
+    # In the (weights, N_CANDIDATES) block the screen compiled: no new program.
     rows_k = len(jax.tree_util.tree_leaves(setup.obj_hard)[0])
     paper = np.resize(np.array(PAPER_STIFFNESS, float), loop.N_CANDIDATES)
     k = np.tile(paper, (rows_k, 1))
@@ -326,7 +343,7 @@ def paper_cases(setup) -> list[dict]:
 
 
 def main(argv=None) -> int:
-    jax.config.update("jax_enable_x64", True)  # the application owns the process
+    setup_process()  # the application owns the process
     a = parser().parse_args(argv)
     try:
         _check_args(a)

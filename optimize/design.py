@@ -1,15 +1,15 @@
 """Gasket design variables and their bounds (MODEL.md §8).
 
-A design is (k_e [N/m], n, Δl [m]) with x_1 fixed. The optimiser works on an
-unconstrained vector z ∈ R³ mapped smoothly into the bounds:
+A design is (k_e [N/m], n, Δl [m]) with x_1 fixed. The optimiser holds the
+count n at an integer and works on an unconstrained vector z ∈ R² mapped
+smoothly into the bounds:
 
     k_e = exp(log k_min + (log k_max − log k_min) σ(z₀))   (log scale)
-    n   = n_min + (n_max − n_min) σ(z₁)
-    Δl  = Δl_min + (Δl_max(n) − Δl_min) σ(z₂),   Δl_max(n) = (L_la − x_1)/(n − 1)
+    Δl  = Δl_min + (Δl_max(n) − Δl_min) σ(z₁),   Δl_max(n) = (L_la − x_1)/(n − 1)
 
 so every design the optimiser visits satisfies the bounds, and the n-th
-gasket never passes the tube exit. σ(z₂) is "Δl as a fraction of its range"
-for the given n, which is also how the reference grids are laid out.
+gasket never passes the tube exit. σ(z₁) is "Δl as a fraction of its range"
+for the given n, which is also how the screen and the reference grids are laid out.
 """
 
 from __future__ import annotations
@@ -81,27 +81,25 @@ class Bounds:
 
 
 def _logit(p):
-    p = jnp.clip(p, 1e-9, 1 - 1e-9)
     return jnp.log(p) - jnp.log1p(-p)
 
 
-def from_unconstrained(z, b: Bounds) -> Design:
-    """z, shape (3,) → Design inside the bounds."""
+def from_unconstrained(z, count, b: Bounds) -> Design:
+    """z, shape (2,), and the count n → Design inside the bounds."""
     s = jax.nn.sigmoid(z)
     lo, hi = jnp.log(b.stiffness_min), jnp.log(b.stiffness_max)
     k = jnp.exp(lo + (hi - lo) * s[0])
-    n = b.count_min + (b.count_max - b.count_min) * s[1]
-    dl = b.spacing_min + (b.spacing_max(n) - b.spacing_min) * s[2]
-    return Design(k, n, dl)
+    dl = b.spacing_min + (b.spacing_max(count) - b.spacing_min) * s[1]
+    return Design(k, count, dl)
 
 
-def to_unconstrained(d: Design, b: Bounds):
-    """Inverse of ``from_unconstrained``; designs on or past a bound map just inside it."""
+def to_unconstrained(d: Design, b: Bounds, inside: float = 1e-9):
+    """Inverse of ``from_unconstrained`` (z, shape (2,)); a design on or past a
+    bound maps to the fraction ``inside`` of its range within it."""
     lo, hi = jnp.log(b.stiffness_min), jnp.log(b.stiffness_max)
     s0 = (jnp.log(d.stiffness) - lo) / (hi - lo)
-    s1 = (d.count - b.count_min) / (b.count_max - b.count_min)
-    s2 = (d.spacing - b.spacing_min) / (b.spacing_max(d.count) - b.spacing_min)
-    return _logit(jnp.stack([s0, s1, s2]))
+    s1 = (d.spacing - b.spacing_min) / (b.spacing_max(d.count) - b.spacing_min)
+    return _logit(jnp.clip(jnp.stack([s0, s1]), inside, 1 - inside))
 
 
 def of_params(params) -> Design:

@@ -1,15 +1,20 @@
-"""The optimisation loop: a hard-mode screen, then optax Adam, checkpointed.
+"""The optimisation loop: a hard-mode screen, then optax Adam at fixed integer
+counts, then a hard-mode finish; checkpointed.
 
-``screen`` evaluates a Latin hypercube of integer-count designs in hard mode
-and starts each weight from its best valid one. One jitted step evaluates J
-and its forward-mode gradient at the current design and applies the Adam
-update; with a batch of weights (the Pareto front) the same step is vmapped,
-so K optimisations run as one program. ``round_counts`` finishes in hard mode.
+``screen`` evaluates the config's own design, every integer count on the
+full-spread face and a Latin hypercube of integer-count designs in hard mode,
+and starts each weight from its best valid one. The count stays at that
+integer: one jitted step evaluates J (smooth contact, exact 0/1 slots) and its
+forward-mode gradient in (k_e, Δl) and applies the Adam update; with a batch of
+weights (the Pareto front) the same step is vmapped, so K optimisations run as
+one program. ``candidates`` and ``polish`` finish in hard mode, so the design
+reported is always a hard-mode evaluation of an integer design.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -28,12 +33,12 @@ class Setup(NamedTuple):
     """Everything fixed for one optimisation."""
 
     base: object  # Params: the config's own design, trim solved
-    smooth: object  # smooth contact, relaxed count (gradients), the search's run length
+    smooth: object  # smooth contact, exact slots (gradients), the search's run length
     hard: object  # hard contact, integer counts, the full run (final designs)
     bounds: dz.Bounds
     obj_smooth: ob.Objective  # weight batched as (K,) for a Pareto front
     obj_hard: ob.Objective
-    search: object  # hard contact, the search's run length (screen, rounding, polish)
+    search: object  # hard contact, the search's run length (screen, finish, polish)
 
 
 # J reads stage 2 only, which ends at the exit, so the search's rollouts stop
@@ -53,22 +58,21 @@ def search_steps(base, exit_time: float) -> int:
     return int(min(n, sim.n_steps))
 
 
-def prepare(base, weights, *, count_width=0.25, temperature=ob.DEFAULT_TEMPERATURE, refs=None):
+def prepare(base, weights, *, temperature=ob.DEFAULT_TEMPERATURE, refs=None):
     """Baselines of both modes for ``base`` (one per call; weights only rescale J).
 
     ``refs`` = (P₀ smooth, F₀ smooth, P₀ hard, F₀ hard, τ_P, τ_F, search steps)
     skips the baseline rollouts (used on resume so the objective is bit-identical).
     """
-    base = base.replace(gaskets=base.gaskets.replace(count_width=count_width))
     hard = ob.with_mode(base, "hard")
+    smooth = ob.with_mode(base, "smooth", relaxed_count=False)
     if refs is None:
-        s = ob.baseline(base, 0.5, temperature=temperature, contact="smooth")
-        h = ob.baseline(base, 0.5, temperature=temperature, contact="hard")
+        s = ob.baseline(base, 0.5, temperature=temperature, contact="smooth",
+                        relaxed_count=False)  # fmt: skip
+        h = ob.baseline(base, 0.5, temperature=temperature, contact="hard", relaxed_count=False)
         exit_time = float(ob.evaluate(dz.of_params(base), hard, h).metrics.exit_time)
         refs = (s.pitch_ref, s.load_ref, h.pitch_ref, h.load_ref, s.tau_pitch, s.tau_load,
                 search_steps(base, exit_time))  # fmt: skip
-    if len(refs) == 6:  # a run.json from before the shortened search
-        refs = (*refs, base.sim.n_steps)
     w = jnp.asarray(weights, jnp.float64)
     ones = jnp.ones_like(w)
     ps, fs, ph, fh, tp, tf = (float(r) for r in refs[:6])
@@ -80,11 +84,15 @@ def prepare(base, weights, *, count_width=0.25, temperature=ob.DEFAULT_TEMPERATU
     def cut(p):
         return p.replace(sim=p.sim.replace(n_steps=n))
 
-    return Setup(base, cut(ob.with_mode(base, "smooth")), hard, dz.Bounds.for_params(base),
+    return Setup(base, cut(smooth), hard, dz.Bounds.for_params(base),
                  obj(ps, fs), obj(ph, fh), cut(hard)), refs  # fmt: skip
 
 
 ADAM = optax.scale_by_adam()
+
+# Adam steps by default. From the screen's best on the default case (w = 0.1,
+# 0.5, 0.9) J stops falling after about 15–20 steps at lr 0.1.
+STEPS = 30
 
 
 def learning_rate(step: int, lr: float, steps: int) -> float:
@@ -100,8 +108,12 @@ def learning_rate(step: int, lr: float, steps: int) -> float:
     return float(lr * (0.1 + 0.9 * 0.5 * (1 + np.cos(np.pi * frac))))
 
 
-def _one(z, state, lr, params, obj, bounds):
-    t, g = ob.value_and_grad_z(z, bounds, params, obj)
+_TRACES = [0]
+
+
+def _one(z, count, state, lr, params, obj, bounds):
+    _TRACES[0] += 1  # runs once per trace, not per call
+    t, g = ob.value_and_grad_z(z, count, bounds, params, obj)
     # A non-finite evaluation is a status, not a crash: the design and Adam's
     # moments and count stay as they were (a zeroed gradient would still let the
     # momentum move the design).
@@ -111,27 +123,45 @@ def _one(z, state, lr, params, obj, bounds):
     return jnp.where(ok, z - lr * upd, z), new_state, t
 
 
-# step(z (K, 3), adam state, lr, params, obj (K,), bounds) → (z', state', Terms at z)
-step = jax.jit(jax.vmap(_one, in_axes=(0, 0, None, None, 0, None)))
+_step_many = jax.jit(jax.vmap(_one, in_axes=(0, 0, 0, None, None, 0, None)))
+_step_one = jax.jit(_one)
+
+
+def step(z, count, state, lr, params, obj, bounds):
+    """(z (K, 2), count (K,), Adam state, lr, params, obj (K,), bounds) → (z', state',
+    Terms at z), every weight in one program. K = 1 runs the unbatched program:
+    under vmap the rollout's stage conditionals become selects of both branches,
+    which cost 12.6 s of compilation on the default case against 8.8 s unbatched."""
+    if np.shape(z)[0] > 1:
+        return _step_many(z, count, state, lr, params, obj, bounds)
+    first = functools.partial(jax.tree_util.tree_map, lambda a: a[0])
+    out = _step_one(*first((z, count, state)), lr, params, first(obj), bounds)
+    return jax.tree_util.tree_map(lambda a: a[None], out)
+
+
+def compiled_steps() -> int:
+    """How often the step has been traced, i.e. compiled (for recompilation tests)."""
+    return _TRACES[0]
 
 
 @dataclasses.dataclass
 class State:
-    """What a checkpoint holds; z is (K, 3) (K = 1 without a Pareto front)."""
+    """What a checkpoint holds; z is (K, 2) (K = 1 without a Pareto front)."""
 
     step: int
     z: np.ndarray
+    count: np.ndarray  # (K,) the integer count each weight is refined at
     opt_state: object
     best_z: np.ndarray
     best_objective: np.ndarray  # (K,) smooth J of best_z
     history: list  # rows: (k, step, objective, pitch_term, load_term, stiffness, count, spacing)
-    screen: np.ndarray | None = None  # (K, 3) best screened design per weight (k_e, n, Δl)
+    start: np.ndarray  # (K, 3) the designs Adam started from (k_e, n, Δl): screened or the config's
 
 
 # Interior designs the global phase screens by default, beside the config's own
 # and one per integer count on the full-spread face: 64 designs on the default
-# bounds, 6 s on the shortened test case and 12 s on the default case, compile
-# included; the rounding's compiled block serves them, so no program is added.
+# bounds, about 2 s on the shortened test case and 9 s on the default case, compile
+# included; the finish's compiled block serves them, so no program is added.
 SCREEN = 24
 
 # Keep a start this far inside the box (in σ units), so the sigmoid map's
@@ -140,19 +170,17 @@ _INSIDE = 0.02
 
 
 def initial_state(setup: Setup, start: np.ndarray | None = None) -> State:
-    """Adam at the config's own design, or at ``start`` (K, 3) designs (from ``screen``)."""
+    """Adam at the config's own design, or at ``start`` (K, 3) integer-count designs
+    (from ``screen``), each weight's count held at its start's."""
     k = int(np.size(setup.obj_smooth.weight))
-    b = setup.bounds
     if start is None:
-        z0 = np.asarray(dz.to_unconstrained(dz.of_params(setup.base), b))
-        z = np.tile(z0, (k, 1))
-    else:
-        z = np.stack([np.asarray(dz.to_unconstrained(dz.Design(*row), b)) for row in start])
-        u = np.clip(1 / (1 + np.exp(-z)), _INSIDE, 1 - _INSIDE)
-        z = np.log(u) - np.log1p(-u)
+        g = setup.base.gaskets
+        start = np.tile([float(g.stiffness), float(g.count), float(g.spacing)], (k, 1))
+    start = np.asarray(start, np.float64)
+    z = np.stack([np.asarray(dz.to_unconstrained(dz.Design(*row), setup.bounds, _INSIDE))
+                  for row in start])  # fmt: skip
     state = jax.vmap(ADAM.init)(jnp.asarray(z))
-    screen = None if start is None else np.asarray(start, np.float64)
-    return State(0, z, state, z.copy(), np.full(k, np.inf), [], screen)
+    return State(0, z, start[:, 1].copy(), state, z.copy(), np.full(k, np.inf), [], start)
 
 
 def screen_designs(bounds: dz.Bounds, n: int, seed: int = 0) -> np.ndarray:
@@ -180,7 +208,7 @@ def screen_designs(bounds: dz.Bounds, n: int, seed: int = 0) -> np.ndarray:
 
 def screen(setup: Setup, n: int, seed: int = 0):
     """The global phase: the config's own design and ``n`` screened designs in
-    hard mode (``hard_terms`` blocks, the program the rounding compiles), J
+    hard mode (``hard_terms`` blocks, the program the finish uses too), J
     formed per weight. Returns (best valid design per weight (K, 3), its hard J (K,))."""
     g = setup.base.gaskets
     own = np.array([[float(g.stiffness), float(g.count), float(g.spacing)]])
@@ -205,35 +233,27 @@ def screen(setup: Setup, n: int, seed: int = 0):
     return designs[pick], j[np.arange(k), pick]
 
 
+def designs_of(z, count, bounds: dz.Bounds) -> np.ndarray:
+    """(K, 3) designs (k_e, n, Δl) of unconstrained z (K, 2) at counts (K,)."""
+    d = jax.vmap(dz.from_unconstrained, in_axes=(0, 0, None))(jnp.asarray(z), jnp.asarray(count),
+                                                              bounds)  # fmt: skip
+    return np.stack([np.asarray(d.stiffness), np.asarray(d.count), np.asarray(d.spacing)], axis=1)
+
+
 def advance(state: State, setup: Setup, lr: float, steps: int) -> State:
     """One optimiser step for every weight; records the evaluated designs."""
-    z = jnp.asarray(state.z)
     rate = learning_rate(state.step, lr, steps)
-    z_new, opt_state, t = step(z, state.opt_state, rate, setup.smooth, setup.obj_smooth,
-                               setup.bounds)  # fmt: skip
-    d = jax.vmap(dz.from_unconstrained, in_axes=(0, None))(z, setup.bounds)
+    z_new, opt_state, t = step(jnp.asarray(state.z), jnp.asarray(state.count), state.opt_state,
+                               rate, setup.smooth, setup.obj_smooth, setup.bounds)  # fmt: skip
+    d = designs_of(state.z, state.count, setup.bounds)
     j, p, lo = (np.asarray(a) for a in (t.objective, t.pitch_term, t.load_term))
-    kk, nn, ss = (np.asarray(a) for a in (d.stiffness, d.count, d.spacing))
     for i in range(len(j)):
-        state.history.append((i, state.step, j[i], p[i], lo[i], kk[i], nn[i], ss[i]))
+        state.history.append((i, state.step, j[i], p[i], lo[i], *d[i]))
     better = np.isfinite(j) & (j < state.best_objective)
     best_z = np.where(better[:, None], state.z, state.best_z)
     best_j = np.where(better, j, state.best_objective)
-    return State(state.step + 1, np.asarray(z_new), opt_state, best_z, best_j, state.history,
-                 state.screen)  # fmt: skip
-
-
-def integer_candidates(setup: Setup, zs):
-    """Integer neighbours ⌊n⌋, ⌈n⌉ of each design in zs (K, M, 3), Δl clipped to fit."""
-    b = setup.bounds
-    d = jax.vmap(jax.vmap(dz.from_unconstrained, in_axes=(0, None)), in_axes=(0, None))(zs, b)
-    k, n, s = (np.asarray(a) for a in (d.stiffness, d.count, d.spacing))
-    lo = np.clip(np.floor(n + 1e-9), b.count_min, b.count_max)
-    hi = np.clip(np.ceil(n - 1e-9), b.count_min, b.count_max)
-    ks = np.concatenate([k, k], axis=1)
-    ns = np.concatenate([lo, hi], axis=1)
-    ss = np.minimum(np.concatenate([s, s], axis=1), b.spacing_max(ns))
-    return ks, ns, ss
+    return dataclasses.replace(state, step=state.step + 1, z=np.asarray(z_new),
+                               opt_state=opt_state, best_z=best_z, best_objective=best_j)  # fmt: skip
 
 
 @jax.jit
@@ -256,34 +276,41 @@ def choose(objective, status):
     return np.argmin(j, axis=1)
 
 
-# Hard-mode candidates per weight in round_counts: the best and the last design,
-# each with n rounded down and up, and the config's own design.
+# Hard-mode candidates per weight in ``candidates``: Adam's best and last design,
+# its start, and the best design's neighbouring counts n ± 1 (same k_e, Δl
+# clipped to fit), which checks the screen's count locally.
 N_CANDIDATES = 5
 
 
-def round_counts(state: State, setup: Setup):
-    """Finish: evaluate integer neighbours of the best and the last design, and the
-    screen's best (the config's own without a screen), in hard mode; keep the best
-    valid one (no strike) for each weight.
+def candidates(state: State, setup: Setup):
+    """Finish the gradient phase: evaluate each weight's candidates in hard mode
+    and keep the best valid one (no strike).
 
-    Returns (designs (K, 3) numpy, hard Terms of the winners).
+    Returns (designs (K, 3) numpy, hard Terms of the winners, the hard J of
+    every candidate (K, N_CANDIDATES): best, last, start, n + 1, n − 1).
     """
-    zs = np.stack([state.best_z, state.z], axis=1)
-    ks, ns, ss = integer_candidates(setup, zs)
-    g = setup.base.gaskets
-    base = np.array([[float(g.stiffness), float(g.count), float(g.spacing)]] * len(ks))
-    if state.screen is not None:
-        base = np.asarray(state.screen)
-    ks = np.concatenate([ks, base[:, :1]], axis=1)
-    ns = np.concatenate([ns, base[:, 1:2]], axis=1)
-    ss = np.concatenate([ss, base[:, 2:]], axis=1)
-    assert ks.shape[1] == N_CANDIDATES
-    t = hard_terms(jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.search, setup.obj_hard)
-    pick = choose(np.asarray(t.objective), mx.status(t.metrics))
-    rows = np.arange(len(ks))
-    designs = np.stack([ks[rows, pick], ns[rows, pick], ss[rows, pick]], axis=1)
-    winners = jax.tree_util.tree_map(lambda a: np.asarray(a)[rows, pick], t)
-    return designs, winners
+    b = setup.bounds
+    best = designs_of(state.best_z, state.count, b)
+    last = designs_of(state.z, state.count, b)
+    up, down = best.copy(), best.copy()
+    up[:, 1] = np.minimum(best[:, 1] + 1, b.count_max)
+    down[:, 1] = np.maximum(best[:, 1] - 1, b.count_min)
+    for d in (up, down):
+        d[:, 2] = np.minimum(d[:, 2], b.spacing_max(d[:, 1]))
+    c = np.stack([best, last, np.asarray(state.start), up, down], axis=1)  # (K, 5, 3)
+    assert c.shape[1] == N_CANDIDATES
+    return pick_best(setup, c)
+
+
+def pick_best(setup: Setup, c):
+    """The best valid design of each row of ``c`` (K, N_CANDIDATES, 3) in hard mode
+    on the search's run length: (designs (K, 3), hard Terms of the winners, every
+    candidate's hard J (K, N_CANDIDATES))."""
+    t = hard_terms(*(jnp.asarray(c[..., i]) for i in range(3)), setup.search, setup.obj_hard)
+    j = np.asarray(t.objective)
+    pick = choose(j, mx.status(t.metrics))
+    rows = np.arange(len(c))
+    return c[rows, pick], jax.tree_util.tree_map(lambda a: np.asarray(a)[rows, pick], t), j
 
 
 # Compass search of ``polish``: factor on k_e and step in the spacing fraction
@@ -308,19 +335,17 @@ def polish(setup: Setup, designs, winners, rounds: int = POLISH_ROUNDS):
         fr = np.stack([frac, frac, frac, frac + df, frac - df], axis=1).clip(0.0, 1.0)
         ss = b.spacing_min + fr * (top - b.spacing_min)[:, None]
         ns = np.repeat(n[:, None], N_CANDIDATES, axis=1)
-        t = hard_terms(
-            jnp.asarray(ks), jnp.asarray(ns), jnp.asarray(ss), setup.search, setup.obj_hard
-        )
-        pick = choose(np.asarray(t.objective), mx.status(t.metrics))
-        rows = np.arange(len(ks))
-        designs = np.stack([ks[rows, pick], ns[rows, pick], ss[rows, pick]], axis=1)
-        winners = jax.tree_util.tree_map(lambda a, r=rows, p=pick: np.asarray(a)[r, p], t)
+        designs, winners, _ = pick_best(setup, np.stack([ks, ns, ss], axis=2))
     return designs, winners
 
 
 def verify(setup: Setup, designs):
-    """Hard-mode Terms of the final designs (K, 3) on the full run (the search
-    ran shortened); in the (K, N_CANDIDATES) block ``paper_cases`` uses too."""
-    blocks = [np.repeat(np.asarray(designs)[:, i : i + 1], N_CANDIDATES, axis=1) for i in range(3)]
-    t = hard_terms(*(jnp.asarray(b) for b in blocks), setup.hard, setup.obj_hard)
-    return jax.tree_util.tree_map(lambda a: np.asarray(a)[:, 0], t)
+    """Hard-mode Terms of the final designs (K, 3) on the full run (the search ran
+    shortened), one by one in the program the hard baseline compiled."""
+    o = setup.obj_hard
+    rows = []
+    for i, d in enumerate(np.asarray(designs, np.float64)):
+        obj = ob.Objective(*(float(np.asarray(v)[i]) for v in
+                             (o.weight, o.pitch_ref, o.load_ref, o.tau_pitch, o.tau_load)))  # fmt: skip
+        rows.append(ob.evaluate(dz.Design(*(np.asarray(v) for v in d)), setup.hard, obj))
+    return jax.tree_util.tree_map(lambda *a: np.stack([np.asarray(v) for v in a]), *rows)

@@ -61,10 +61,12 @@ class Terms(NamedTuple):
     metrics: Metrics
 
 
-def with_mode(params, contact: str):
-    """Smooth contact with the relaxed count (gradients) or hard with exact 0/1 slots."""
+def with_mode(params, contact: str, relaxed_count: bool | None = None):
+    """``contact`` ("smooth" or "hard") with exact 0/1 slots or the relaxed count
+    (MODEL.md §8); the relaxed count by default in smooth mode (∂J/∂n exists)."""
     smooth = contact == "smooth"
-    g = params.gaskets.replace(relaxed=smooth)
+    relaxed = smooth if relaxed_count is None else relaxed_count
+    g = params.gaskets.replace(relaxed=relaxed)
     return params.replace(gaskets=g, sim=params.sim.replace(contact=contact))
 
 
@@ -102,11 +104,11 @@ def value_and_grad(d: dz.Design, params, obj: Objective):
     return t, dz.Design(g[0], g[1], g[2])
 
 
-def value_and_grad_z(z, bounds: dz.Bounds, params, obj: Objective):
-    """(Terms, ∂J/∂z) in the optimiser's unconstrained coordinates."""
+def value_and_grad_z(z, count, bounds: dz.Bounds, params, obj: Objective):
+    """(Terms, ∂J/∂z) in the optimiser's unconstrained coordinates z (2,) at a fixed count."""
 
     def f(z):
-        t = terms(dz.from_unconstrained(z, bounds), params, obj)
+        t = terms(dz.from_unconstrained(z, count, bounds), params, obj)
         return t.objective, t
 
     g, t = jax.jacfwd(f, has_aux=True)(z)
@@ -117,15 +119,23 @@ _terms_jit = jax.jit(terms)
 value_and_grad_jit = jax.jit(value_and_grad)
 
 
-def baseline(params, weight, *, temperature: float = DEFAULT_TEMPERATURE, contact="smooth"):
-    """The Objective normalised by ``params``' own design, in ``contact`` mode.
+def baseline(
+    params,
+    weight,
+    *,
+    temperature: float = DEFAULT_TEMPERATURE,
+    contact="smooth",
+    relaxed_count: bool | None = None,
+):
+    """The Objective normalised by ``params``' own design, in ``contact`` mode
+    (``relaxed_count`` as in ``with_mode``).
 
     Temperatures come from the smooth-mode baseline, so smooth and hard J share
     them. Raises ValueError when the baseline has no stage 2 or goes non-finite.
     """
     check("temperature", temperature, 0 < temperature <= 1, "in (0, 1]")
     d0 = dz.of_params(params)
-    smooth = with_mode(params, "smooth")
+    smooth = with_mode(params, "smooth", relaxed_count)
     probe = Objective(weight, 1.0, 1.0, 1.0, 1.0)
     m = _terms_jit(d0, smooth, probe).metrics
     if not (np.isfinite(m.nonfinite_time) is np.False_ or np.isnan(m.nonfinite_time)):
@@ -135,7 +145,7 @@ def baseline(params, weight, *, temperature: float = DEFAULT_TEMPERATURE, contac
     tau_p = temperature * max(float(m.pitch_sub), 1e-9)
     tau_f = temperature * max(float(m.peak_load), 1e-9)
     probe = Objective(weight, 1.0, 1.0, tau_p, tau_f)
-    m = _terms_jit(d0, with_mode(params, contact), probe).metrics
+    m = _terms_jit(d0, with_mode(params, contact, relaxed_count), probe).metrics
     return Objective(weight, float(m.soft_pitch), float(m.soft_load), tau_p, tau_f)
 
 

@@ -18,30 +18,31 @@ def _plt():
     return plt
 
 
-def history_plots(out: Path, history, final_hard: float | None = None) -> None:
-    """objective.png (J, P/P₀, F/F₀ against step; the final integer design's
-    hard-mode J beside them) and design.png (k_e, n, Δl against step)."""
+def history_plots(out: Path, history, hard: list | None = None) -> None:
+    """objective.png (smooth J, P/P₀, F/F₀ against step, with ``hard``: (step,
+    hard-mode J, label) marks of integer designs) and design.png (k_e, n, Δl
+    against step)."""
     plt = _plt()
     h = np.array([r[1:] for r in history if r[0] == 0], dtype=float)
     if len(h) == 0:
         return
     step = h[:, 0]
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(step, h[:, 1], label="J")
+    ax.plot(step, h[:, 1], label="J (smooth)")
     ax.plot(step, h[:, 2], "--", label="pitch term P/P₀")
     ax.plot(step, h[:, 3], ":", label="load term F/F₀")
-    if final_hard is not None:
-        ax.plot(step[-1], final_hard, "*", ms=12, color="k",
-                label=f"final integer design, hard mode: J = {final_hard:.4g}")  # fmt: skip
+    for (s, j, label), marker in zip(hard or [], "oD^*"):
+        ax.plot(s, j, marker, ms=12 if marker == "*" else 7, color="k", mfc="none"
+                if marker != "*" else "k", label=f"{label}, hard mode: J = {j:.4g}")  # fmt: skip
     ax.set_xlabel("step")
-    ax.set_ylabel("objective (smooth mode, relaxed count)")
+    ax.set_ylabel("objective (at the integer count)")
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure(fig, out / "objective.png")
 
     fig, axs = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
-    for ax, col, label in zip(axs, (4, 5, 6), ("k_e [N/m]", "n (relaxed)", "Δl [m]")):
+    for ax, col, label in zip(axs, (4, 5, 6), ("k_e [N/m]", "n (held)", "Δl [m]")):
         ax.plot(step, h[:, col], ".-")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)

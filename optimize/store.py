@@ -2,7 +2,7 @@
 
 run.json        settings and the baselines (what --resume needs)
 config.toml     the configuration the run started from, trim solved
-checkpoint.npz  z, Adam state, best design so far, step, the screen's best designs
+checkpoint.npz  z, counts, Adam state, best design so far, step, the designs Adam started from
 history.csv     one row per step (and weight, for a Pareto front)
 best.toml       the final integer design as a full config (hard contact)
 result.json     its hard-mode J, design and §9 metrics
@@ -68,10 +68,8 @@ def save_checkpoint(out: Path, state: State, *, pareto_weights=None) -> None:
     checkpoint's step."""
     leaves = jax.tree_util.tree_leaves(state.opt_state)
     arrays = {f"opt_{i}": np.asarray(a) for i, a in enumerate(leaves)}
-    arrays.update(step=np.asarray(state.step), z=state.z, best_z=state.best_z,
-                  best_objective=state.best_objective)  # fmt: skip
-    if state.screen is not None:
-        arrays["screen"] = state.screen
+    arrays.update(step=np.asarray(state.step), z=state.z, count=state.count,
+                  best_z=state.best_z, best_objective=state.best_objective, start=state.start)  # fmt: skip
     write_history(out / "history.csv", state.history, pareto_weights=pareto_weights)
     atomic_write(out / "checkpoint.npz", lambda f: np.savez(f, **arrays))
 
@@ -80,11 +78,14 @@ def load_checkpoint(out: Path, template: State, *, pareto_weights=None) -> State
     """Restore a State; ``template`` gives the Adam state's structure."""
     with np.load(out / "checkpoint.npz") as f:
         data = {k: f[k] for k in f.files}
+    if "count" not in data or data["z"].shape != template.z.shape:
+        raise ValueError(f"{out}/checkpoint.npz: written by an older optimiser (the count was "
+                         "relaxed then); start a new run")  # fmt: skip
     treedef = jax.tree_util.tree_structure(template.opt_state)
     n = treedef.num_leaves
     opt_state = jax.tree_util.tree_unflatten(treedef, [data[f"opt_{i}"] for i in range(n)])
     step = int(data["step"])
     history = [r for r in read_history(out / "history.csv", pareto_weights=pareto_weights)
                if r[1] < step]  # fmt: skip
-    return State(step, data["z"], opt_state, data["best_z"], data["best_objective"], history,
-                 data.get("screen"))  # fmt: skip
+    return State(step, data["z"], data["count"], opt_state, data["best_z"],
+                 data["best_objective"], history, data["start"])  # fmt: skip

@@ -6,6 +6,7 @@ import argparse
 import datetime as _dt
 import json
 import math
+import os
 import sys
 from collections import Counter
 from pathlib import Path
@@ -24,6 +25,36 @@ EXIT_USAGE, EXIT_NUMERICAL, EXIT_FAILED = 2, 3, 4
 
 
 FORCE_HELP = "remove the files sepjax wrote in a non-empty --out before, then write there"
+
+# The persistent XLA compilation cache: a program compiled once on this machine
+# is read back in later runs (README, "Compilation cache").
+CACHE_ENV = "SEPJAX_CACHE_DIR"
+CACHE_OFF = ("", "0", "off", "none")
+
+
+def cache_dir() -> Path | None:
+    """The compilation cache folder for sepjax's commands, or None when off:
+    $SEPJAX_CACHE_DIR ('' or 'off' turns it off), else JAX's own
+    $JAX_COMPILATION_CACHE_DIR when set, else $XDG_CACHE_HOME/sepjax/xla
+    (~/.cache/sepjax/xla)."""
+    if CACHE_ENV in os.environ:
+        v = os.environ[CACHE_ENV].strip()
+        return None if v.lower() in CACHE_OFF else Path(v).expanduser()
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return Path(os.environ["JAX_COMPILATION_CACHE_DIR"])
+    home = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(home) / "sepjax" / "xla"
+
+
+def setup_process() -> None:
+    """What sepjax's commands set in the process they own: float64 and the cache."""
+    jax.config.update("jax_enable_x64", True)
+    d = cache_dir()
+    if d is not None:
+        jax.config.update("jax_compilation_cache_dir", str(d))
+        if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
+            # every program of noticeable cost; a rollout takes 4–15 s to compile
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
 
 
 def _common(p: argparse.ArgumentParser):
@@ -364,7 +395,7 @@ def _calibrate_cmd(args) -> int:
 
 
 def main(argv=None) -> int:
-    jax.config.update("jax_enable_x64", True)  # the application owns the process
+    setup_process()  # the application owns the process
     args = parser().parse_args(argv)
     try:
         if args.command == "trim":

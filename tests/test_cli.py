@@ -1,6 +1,7 @@
 """The ``sepjax`` command line."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -191,3 +192,35 @@ def test_a_stable_but_coarse_step_warns_and_check_dt_compares_dt_with_half_of_it
         assert rows[k][3].endswith("%") and float(rows[k][1]) > 0 and float(rows[k][2]) > 0, k
     assert rows["status"][1:] == ["ok", "ok"] and "largest change" in out
     assert list(tmp_path.iterdir()) == []  # --check-dt writes nothing
+
+
+def test_the_compilation_cache_folder_follows_the_environment(monkeypatch, tmp_path):
+    for var in ("SEPJAX_CACHE_DIR", "JAX_COMPILATION_CACHE_DIR", "XDG_CACHE_HOME"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    assert cli.cache_dir() == tmp_path / ".cache" / "sepjax" / "xla"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cli.cache_dir() == tmp_path / "xdg" / "sepjax" / "xla"
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
+    assert cli.cache_dir() == tmp_path / "jax"
+    monkeypatch.setenv("SEPJAX_CACHE_DIR", str(tmp_path / "mine"))
+    assert cli.cache_dir() == tmp_path / "mine"
+    for off in ("", "off", "OFF", "0", "none"):
+        monkeypatch.setenv("SEPJAX_CACHE_DIR", off)
+        assert cli.cache_dir() is None
+
+
+def test_a_second_process_finds_its_programs_in_the_cache(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
+    env |= {"SEPJAX_CACHE_DIR": str(tmp_path / "xla")}
+    cmd = [sys.executable, "-m", "sepjax", "trim", "--json"]
+    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=120)
+    first = sorted(p.name for p in (tmp_path / "xla").iterdir())
+    assert first  # the trim solve's programs were written
+    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=120)
+    assert sorted(p.name for p in (tmp_path / "xla").iterdir()) == first  # read, none added
+    # switched off, nothing is written, not even to the default folder
+    env |= {"SEPJAX_CACHE_DIR": "off", "HOME": str(tmp_path / "home")}
+    env.pop("XDG_CACHE_HOME", None)
+    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=120)
+    assert not (tmp_path / "home").exists()

@@ -11,8 +11,9 @@ from optimize import design as dz
 
 def test_every_unconstrained_point_maps_inside_the_bounds():
     b = dz.Bounds.for_params(make_params())
-    z = jax.random.normal(jax.random.PRNGKey(0), (2000, 3)) * 6
-    d = jax.vmap(dz.from_unconstrained, in_axes=(0, None))(z, b)
+    z = jax.random.normal(jax.random.PRNGKey(0), (2000, 2)) * 6
+    n = jnp.arange(2000) % 39 + 2.0
+    d = jax.vmap(dz.from_unconstrained, in_axes=(0, 0, None))(z, n, b)
     k, n, s = (np.asarray(a) for a in (d.stiffness, d.count, d.spacing))
     assert np.all((k >= 5e4) & (k <= 5e6))
     assert np.all((n >= 2) & (n <= 40))
@@ -23,8 +24,8 @@ def test_every_unconstrained_point_maps_inside_the_bounds():
 
 def test_round_trip_and_the_top_spacing_puts_the_last_gasket_at_the_exit():
     b = dz.Bounds.for_params(make_params())
-    d = dz.Design(jnp.array(3.1e5), jnp.array(17.3), jnp.array(0.11))
-    back = dz.from_unconstrained(dz.to_unconstrained(d, b), b)
+    d = dz.Design(jnp.array(3.1e5), jnp.array(17.0), jnp.array(0.11))
+    back = dz.from_unconstrained(dz.to_unconstrained(d, b), d.count, b)
     for name in dz.NAMES:
         np.testing.assert_allclose(getattr(back, name), getattr(d, name), rtol=1e-12)
     n = 13.0

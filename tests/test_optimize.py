@@ -51,10 +51,11 @@ def test_final_integer_design_is_within_one_percent_of_the_best_grid_point(w05, 
     f = np.linspace(0, 1, 5)
     kk, nn, ff = (a.ravel() for a in np.meshgrid(k, n, f, indexing="ij"))
     ss = b.spacing_min + ff * (b.spacing_max(nn) - b.spacing_min)
-    # In blocks of the (1, 5) shape round_counts compiled for the w05 run, so the
-    # grid reuses that program: 25 blocks of 5 hard-mode designs.
+    # In blocks of the (1, 5) shape and run length the screen compiled for the w05
+    # run (stage 2, all J reads, ends before the search does), so the grid reuses
+    # that program: 25 blocks of 5 hard-mode designs.
     blocks = [loop.hard_terms(*(jnp.asarray(a[None, i : i + 5]) for a in (kk, nn, ss)),
-                              setup.hard, setup.obj_hard) for i in range(0, len(kk), 5)]  # fmt: skip
+                              setup.search, setup.obj_hard) for i in range(0, len(kk), 5)]  # fmt: skip
     j = np.concatenate([np.asarray(t.objective)[0] for t in blocks])
     valid = np.concatenate([mx.status(t.metrics)[0] for t in blocks]) == mx.OK
     assert j.shape == (125,) and valid.sum() > 30  # 42 of the 125 separate cleanly
@@ -69,11 +70,12 @@ def test_outputs_are_complete_and_best_toml_reproduces_the_result(w05, tmp_path)
     rows = list(csv.DictReader(open(w05 / "history.csv")))
     assert list(rows[0]) == list(loop.HISTORY_COLUMNS)
     assert [int(r["step"]) for r in rows] == list(range(12))
-    # Step 0 is the screen's best design (held a little inside the box), not the config's.
+    # Step 0 is the screen's best design (held a little inside the box), not the
+    # config's, and every step keeps its integer count.
     with np.load(w05 / "checkpoint.npz") as f:
-        screened = f["screen"][0]
+        screened = f["start"][0]
     assert float(rows[0]["stiffness"]) == pytest.approx(screened[0], rel=1e-9)
-    assert abs(float(rows[0]["count"]) - screened[1]) <= 0.02 * 38 + 1e-9
+    assert {float(r["count"]) for r in rows} == {screened[1]} and screened[1] == round(screened[1])
     assert np.isfinite(float(rows[0]["objective"]))
     for name in ("objective.png", "design.png", "best.toml", "result.json"):
         assert (w05 / name).stat().st_size > 0
@@ -96,9 +98,9 @@ def test_a_second_step_does_not_recompile(short_params):
     setup, _ = loop.prepare(short_params, [0.5])
     state = loop.initial_state(setup)
     state = loop.advance(state, setup, 0.1, 10)
-    size = loop.step._cache_size()
+    size = loop.compiled_steps()
     state = loop.advance(state, setup, 0.1, 10)
-    assert loop.step._cache_size() == size
+    assert loop.compiled_steps() == size
     assert state.step == 2 and len(state.history) == 2
 
 
@@ -110,8 +112,8 @@ def test_a_non_finite_step_leaves_the_design_and_the_adam_state_unchanged(short_
     state = loop.advance(loop.initial_state(setup), setup, 0.1, 10)  # moments now non-zero
     o = setup.obj_smooth
     bad = ob.Objective(o.weight, o.pitch_ref * np.nan, o.load_ref, o.tau_pitch, o.tau_load)
-    z, opt, t = loop.step(jnp.asarray(state.z), state.opt_state, 0.1, setup.smooth, bad,
-                          setup.bounds)  # fmt: skip
+    z, opt, t = loop.step(jnp.asarray(state.z), jnp.asarray(state.count), state.opt_state, 0.1,
+                          setup.smooth, bad, setup.bounds)  # fmt: skip
     assert not np.isfinite(np.asarray(t.objective)).any()
     np.testing.assert_array_equal(np.asarray(z), state.z)
     leaves = zip(jax.tree_util.tree_leaves(opt), jax.tree_util.tree_leaves(state.opt_state))
