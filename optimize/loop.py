@@ -90,9 +90,10 @@ def prepare(base, weights, *, temperature=ob.DEFAULT_TEMPERATURE, refs=None):
 
 ADAM = optax.scale_by_adam()
 
-# Adam steps by default. From the screen's best on the default case (w = 0.1,
-# 0.5, 0.9) J stops falling after about 15–20 steps at lr 0.1.
-STEPS = 30
+# Adam steps by default. From the screen's best on the default case at w = 0.5
+# the smooth J falls from 0.597 to 0.442 in 8 steps at lr 0.1, then creeps
+# (0.4398 at step 20, 0.4392 at step 29); the hard-mode polish finishes.
+STEPS = 20
 
 
 def learning_rate(step: int, lr: float, steps: int) -> float:
