@@ -3,17 +3,16 @@
 ``rollout(params)`` is a pure function of the parameter pytree: jit it, vmap
 it or differentiate it. ``simulate`` is the jit boundary of one run (with an
 optional progress bar); batches are compiled in ``batch``, gradients in
-``objective`` and the optimiser, the trim solve in ``trim``.
+``objective`` and the optimiser, the trim solve in ``trim``;
+``compiled_rollout`` is ``rollout`` jitted whole, for benchmarks.
 """
 
 from __future__ import annotations
 
-import itertools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from sepjax import geometry as geo
 from sepjax import kinematics as kin
@@ -107,25 +106,12 @@ def _sample(carry: Carry, params):
             jnp.sum(aux.force_left), jnp.sum(aux.force_right))  # fmt: skip
 
 
-def rollout(params, y0=None, *, temperature=None, progress=None, progress_args=()) -> Result:
-    """Integrate one separation; pure and traceable.
+def _start(params, y0) -> Carry:
+    return Carry(jnp.zeros((), jnp.int64), y0, jnp.zeros((), bool), mx.init(params, y0))
 
-    ``y0`` defaults to ``initial_state(params)``. ``temperature`` is (τ_P [rad],
-    τ_F [N]) of the smooth maxima in the metrics (default
-    ``metrics.DEFAULT_TEMPERATURE``). ``progress`` is an optional host callback
-    ``progress(*progress_args, done_steps)`` called about 25 times per run;
-    ``progress_args`` are traced values passed through to it.
 
-    Reverse-mode memory is bounded: each block of ``sim.save_every`` steps is
-    rematerialised (``jax.checkpoint``), so a gradient stores one carry per
-    saved sample rather than every RK4 stage of every step.
-    """
-    y0 = initial_state(params) if y0 is None else y0
-    temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
-    every = params.sim.save_every
-    n_chunks = params.sim.n_steps // every
-    tick = max(1, n_chunks // 25)
-    carry = Carry(jnp.zeros((), jnp.int64), y0, jnp.zeros((), bool), mx.init(params, y0))
+def _advance(carry: Carry, params, temperature, n_chunks: int):
+    """``n_chunks`` blocks of ``sim.save_every`` steps: (carry, their n_chunks samples)."""
 
     @jax.checkpoint
     def block(carry, params, temperature):
@@ -134,83 +120,111 @@ def rollout(params, y0=None, *, temperature=None, progress=None, progress_args=(
         def one(c, _):
             return _step(c, params, temperature), None
 
-        return jax.lax.scan(one, carry, None, every)[0]
+        return jax.lax.scan(one, carry, None, params.sim.save_every)[0]
 
-    def chunk(carry, i):
-        sample = _sample(carry, params)
-        carry = block(carry, params, temperature)
-        if progress is not None:
-            jax.lax.cond(
-                (i + 1) % tick == 0,
-                lambda: jax.debug.callback(progress, *progress_args, (i + 1) * every),
-                lambda: None,
-            )
-        return carry, sample
+    def chunk(carry, _):
+        return block(carry, params, temperature), _sample(carry, params)
 
-    carry, samples = jax.lax.scan(chunk, carry, jnp.arange(n_chunks))
+    return jax.lax.scan(chunk, carry, None, n_chunks)
+
+
+def _finish(carry: Carry, samples, params, temperature) -> Result:
+    """The Result from the final carry and the samples before it, (n_chunks, …)."""
     last = _sample(carry, params)  # the final state, as one more sample
     samples = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[None]]), samples, last)
     return Result(Trajectory(*samples), mx.finish(carry.acc, temperature), carry.y)
 
 
-@jax.jit
-def compiled_rollout(params, temperature, run=0) -> Result:
-    """``rollout`` compiled once per static configuration.
+def rollout(params, y0=None, *, temperature=None) -> Result:
+    """Integrate one separation; pure and traceable.
 
-    The rollout reports its steps to the callback registered under the
-    (traced) id ``run`` (``register_progress``); with none registered, as for
-    run 0, the reports are dropped. Every run with or without a bar shares the
-    one compiled program.
+    ``y0`` defaults to ``initial_state(params)``. ``temperature`` is (τ_P [rad],
+    τ_F [N]) of the smooth maxima in the metrics (default
+    ``metrics.DEFAULT_TEMPERATURE``).
+
+    Reverse-mode memory is bounded: each block of ``sim.save_every`` steps is
+    rematerialised (``jax.checkpoint``), so a gradient stores one carry per
+    saved sample rather than every RK4 stage of every step.
     """
-    return rollout(params, temperature=temperature, progress=_report, progress_args=(run,))
+    y0 = initial_state(params) if y0 is None else y0
+    temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
+    carry, samples = _advance(_start(params, y0), params, temperature,
+                              params.sim.n_steps // params.sim.save_every)  # fmt: skip
+    return _finish(carry, samples, params, temperature)
 
 
-_CALLBACKS: dict[int, object] = {}  # run id -> callback(done_steps), while the run lasts
-_RUN_IDS = itertools.count(1)
+@jax.jit
+def compiled_rollout(params, temperature) -> Result:
+    """``rollout`` jitted whole, one scan (``simulate`` runs the same in segments)."""
+    return rollout(params, temperature=temperature)
 
 
-def register_progress(fn) -> int:
-    """Register ``fn(done_steps)`` for one run; returns the run id for ``compiled_rollout``."""
-    run = next(_RUN_IDS)
-    _CALLBACKS[run] = fn
-    return run
+def segments(n_chunks: int, aim: int = 25) -> int:
+    """The number of equal segments ``simulate`` runs ``n_chunks`` saved blocks in:
+    the divisor of n_chunks nearest to ``aim`` (its progress reports)."""
+    divisors = [d for d in range(1, n_chunks + 1) if n_chunks % d == 0]
+    return min(divisors, key=lambda d: (abs(d - aim), d))
 
 
-def unregister_progress(run: int) -> None:
-    _CALLBACKS.pop(run, None)
+# The jit boundary of ``simulate``: a run is one program for its first carry,
+# one for a segment (called ``segments`` times) and one for the Result. The
+# programs hold no host callback, so JAX's persistent cache can keep them
+# (an executable with a callback is never cached).
+_TRACES = [0]
 
 
-def _report(run, done):
-    fn = _CALLBACKS.get(int(np.asarray(run)))
-    if fn is not None:
-        fn(int(np.asarray(done)))
+def _traced(fn):
+    """``fn`` jitted, counting its traces in _TRACES (recompilation tests)."""
+
+    def counted(*args):
+        _TRACES[0] += 1
+        return fn(*args)
+
+    return counted
+
+
+def _first_carry(params) -> Carry:
+    # strongly typed, as _segment returns it, so the second segment reuses the first's program
+    carry = _start(params, initial_state(params))
+    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.result_type(a)), carry)
+
+
+_begin = jax.jit(_traced(_first_carry))
+_segment = jax.jit(_traced(_advance), static_argnums=3)
+_end = jax.jit(_traced(lambda carry, parts, params, temperature: _finish(
+    carry, jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts), params, temperature)))  # fmt: skip
+
+
+def compiled_programs() -> int:
+    """How often ``simulate``'s programs have been traced (for recompilation tests)."""
+    return _TRACES[0]
 
 
 def simulate(params, *, temperature=None, progress: bool = False) -> Result:
-    """Compile (once per static configuration) and run ``rollout``.
+    """Compile (once per static configuration) and run ``rollout``, in
+    ``segments`` equal parts; the same Result bit for bit.
 
     With ``progress`` a tqdm bar shows the steps done once the run has taken
-    more than two seconds.
+    more than two seconds; with or without it the programs are the same.
     """
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     temperature = tuple(jnp.asarray(v, jnp.float64) for v in temperature)
-    if not progress:
-        return compiled_rollout(params, temperature, 0)
-    from tqdm.auto import tqdm
+    n_chunks = params.sim.n_steps // params.sim.save_every
+    m = segments(n_chunks)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
 
-    bar = tqdm(total=params.sim.n_steps, unit="step", delay=2.0, desc="simulate", leave=False)
-    state = {"done": 0}
-
-    def advance(done):
-        if done > state["done"]:  # host callbacks may arrive out of order
-            bar.update(done - state["done"])
-            state["done"] = done
-
-    run = register_progress(advance)
+        bar = tqdm(total=params.sim.n_steps, unit="step", delay=2.0, desc="simulate", leave=False)
     try:
-        result = compiled_rollout(params, temperature, run)
-        jax.block_until_ready(result)
+        carry, parts = _begin(params), []
+        for _ in range(m):
+            carry, samples = _segment(carry, params, temperature, n_chunks // m)
+            parts.append(samples)
+            if bar is not None:
+                jax.block_until_ready(carry.k)
+                bar.update(params.sim.n_steps // m)
+        return _end(carry, parts, params, temperature)
     finally:
-        unregister_progress(run)
-        bar.close()
-    return result
+        if bar is not None:
+            bar.close()

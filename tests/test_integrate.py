@@ -75,11 +75,11 @@ def test_smooth_mode_converges_to_hard_mode():
 def test_new_values_of_the_same_shapes_do_not_recompile():
     base = make_params("sim.duration=0.6")
     integrate.simulate(base)
-    before = integrate.compiled_rollout._cache_size()
+    before = integrate.compiled_programs()
     for k in (2.5e5, 1e6):
         g = base.gaskets.replace(stiffness=k, count=12.0, spacing=0.2)
         integrate.simulate(base.replace(gaskets=g, env=base.env.replace(rho=1000.0)))
-    assert integrate.compiled_rollout._cache_size() == before
+    assert integrate.compiled_programs() == before
 
 
 def test_same_config_gives_bit_identical_results():
@@ -98,17 +98,21 @@ def test_saved_samples_span_the_run():
     assert set(np.unique(np.asarray(tr.stage))) == {1, 2}
 
 
-def test_progress_goes_to_its_own_run_and_every_bar_shares_one_program():
-    p = make_params("sim.duration=0.6")
-    tau = tuple(jnp.asarray(v, jnp.float64) for v in mx.DEFAULT_TEMPERATURE)
-    a, b = [], []
-    run_a, run_b = integrate.register_progress(a.append), integrate.register_progress(b.append)
-    try:
-        jax.block_until_ready(integrate.compiled_rollout(p, tau, run_a))
-        before = integrate.compiled_rollout._cache_size()
-        jax.block_until_ready(integrate.compiled_rollout(p, tau, run_b))
-        assert integrate.compiled_rollout._cache_size() == before
-    finally:
-        integrate.unregister_progress(run_a), integrate.unregister_progress(run_b)
-    assert max(a) == max(b) == p.sim.n_steps
-    assert len(a) == len(b)  # each run's steps reached its own callback only
+def test_simulate_in_segments_is_the_whole_rollout_bit_for_bit_with_or_without_a_bar():
+    p = make_params("sim.duration=0.65")  # a run length no other test compiles
+    whole = integrate.compiled_rollout(p, tuple(jnp.asarray(v) for v in mx.DEFAULT_TEMPERATURE))
+    before = integrate.compiled_programs()
+    plain = integrate.simulate(p)
+    # one program each for the first carry, a segment (all 25 calls) and the Result
+    assert integrate.compiled_programs() == before + 3
+    before = integrate.compiled_programs()
+    shown = integrate.simulate(p, progress=True)
+    assert integrate.compiled_programs() == before  # the bar adds no program
+    for x, y, z in zip(*(jax.tree_util.tree_leaves(r) for r in (whole, plain, shown))):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(z))
+    assert integrate.segments(p.sim.n_steps // p.sim.save_every) == 25  # 650 blocks
+
+
+def test_segments_divide_the_run_as_near_to_25_parts_as_they_can():
+    assert [integrate.segments(n) for n in (2000, 600, 7, 1, 48, 26)] == [25, 25, 7, 1, 24, 26]
