@@ -324,8 +324,9 @@ def _write_pareto(out, results, setup, plots):
 
 
 def paper_cases(setup) -> list[dict]:
-    """The paper's §4.2 cases (n = 20, evenly spaced) in hard mode."""
-    base = setup.hard
+    """The paper's §4.2 cases (n = 20, evenly spaced) in hard mode, on the search's
+    run length (their stage-2 pitch and load, all the front plots, end before it)."""
+    base = setup.search
     n = 20.0
     sp = float(derive(base.replace(gaskets=base.gaskets.replace(count=n)), ["gaskets.spacing"],
                       concrete=True)["gaskets"].spacing)  # fmt: skip

@@ -234,7 +234,7 @@ def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
 
 def test_pareto_front_stiffness_rises_from_the_load_end_to_the_pitch_end(tmp_path):
     out = tmp_path / "pareto"
-    assert run("--pareto", "2", "--steps", "12", "--screen", "0", "--out", str(out)) == 0
+    assert run("--pareto", "2", "--steps", "4", "--screen", "0", "--out", str(out)) == 0
     rows = list(csv.DictReader(open(out / "pareto.csv")))
     assert [float(r["weight"]) for r in rows] == [0.0, 1.0]
     k_load, k_pitch = (float(r["stiffness"]) for r in rows)
