@@ -46,7 +46,8 @@ print('J =', float(terms.objective), ' dJ/dk_e =', float(grad.stiffness))
 # %%
 h = 1e-6 * float(d0.stiffness)
 # J from the same compiled program as the gradient
-J = lambda k: float(ob.value_and_grad_jit(dz.Design(jnp.asarray(k), d0.count, d0.spacing), smooth, obj)[0].objective)
+# (np.float64, as d0 holds: a weakly typed jnp scalar would compile a second program)
+J = lambda k: float(ob.value_and_grad_jit(dz.Design(np.float64(k), d0.count, d0.spacing), smooth, obj)[0].objective)
 fd = (J(float(d0.stiffness) + h) - J(float(d0.stiffness) - h)) / (2 * h)
 print('forward mode', float(grad.stiffness), ' finite difference', fd)
 assert abs(fd / float(grad.stiffness) - 1) < 1e-4

@@ -109,7 +109,8 @@ def parse_design(text: str | None, base) -> dz.Design:
 def _evaluate(a) -> int:
     cfg = Config.load(a.config, a.overrides)
     base, _ = prepare(cfg)
-    base = base.replace(gaskets=base.gaskets.replace(count_width=a.count_width))
+    # a float64 array like every built leaf, so the program matches the library's
+    base = base.replace(gaskets=base.gaskets.replace(count_width=np.asarray(a.count_width)))
     smooth = ob.with_mode(base, "smooth")
     d = parse_design(a.design, base)
     try:
