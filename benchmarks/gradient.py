@@ -1,8 +1,8 @@
 """Benchmark of one gradient of J on the default case (2 s, 20 000 steps).
 
 Not a test. In one process: the smooth forward rollout, J's gradient in
-forward mode (what the optimiser uses) and in reverse mode through the
-checkpointed scan; compile times and medians. With --rss each case also runs
+forward mode (3 tangents as ``--evaluate`` takes it; 2 at a fixed count as the
+optimiser does) and in reverse mode through the checkpointed scan; compile times and medians. With --rss each case also runs
 alone in a fresh process that reports its peak resident memory (compile and
 run; the baseline's J is compiled in each process too):
     python benchmarks/gradient.py [--repeat N] [--rss]
@@ -58,11 +58,19 @@ def main():
     obj = ob.baseline(base, 0.5)
     d = dz.of_params(params)
     d = dz.Design(*(jnp.asarray(getattr(d, k)) for k in dz.NAMES))
+    exact = ob.with_mode(base, "smooth", relaxed_count=False)
+    bounds = dz.Bounds.for_params(base)
     cases = {
         "forward rollout (trajectory + metrics)": jax.jit(lambda d: rollout(dz.apply(params, d))),
         "J only": jax.jit(lambda d: ob.terms(d, params, obj).objective),
-        "J + gradient, forward mode (optimiser)": jax.jit(
+        "J + gradient, forward mode, 3 tangents (--evaluate)": jax.jit(
             lambda d: ob.value_and_grad(d, params, obj)
+        ),
+        # the optimiser's: ∂J/∂(k_e, Δl) at a fixed integer count, exact slots
+        "J + gradient, forward mode, 2 tangents (optimiser)": jax.jit(
+            lambda d: ob.value_and_grad_z(
+                dz.to_unconstrained(d, bounds), d.count, bounds, exact, obj
+            )  # fmt: skip
         ),
         "J + gradient, reverse mode (jax.grad)": jax.jit(
             jax.value_and_grad(lambda d: ob.terms(d, params, obj).objective)
