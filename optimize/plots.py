@@ -18,14 +18,14 @@ def _plt():
     return plt
 
 
-def history_plots(out: Path, history, hard: list | None = None) -> None:
+def history_plots(out: Path, history, hard: list | None = None):
     """objective.png (smooth J, P/P₀, F/F₀ against step, with ``hard``: (step,
     hard-mode J, label) marks of integer designs) and design.png (k_e, n, Δl
-    against step)."""
+    against step). Returns the two figures (None without a history)."""
     plt = _plt()
     h = np.array([r[1:] for r in history if r[0] == 0], dtype=float)
     if len(h) == 0:
-        return
+        return None
     step = h[:, 0]
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(step, h[:, 1], label="J (smooth)")
@@ -41,6 +41,7 @@ def history_plots(out: Path, history, hard: list | None = None) -> None:
     fig.tight_layout()
     save_figure(fig, out / "objective.png")
 
+    fig_j = fig
     fig, axs = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
     for ax, col, label in zip(axs, (4, 5, 6), ("k_e [N/m]", "n (held)", "Δl [m]")):
         ax.plot(step, h[:, col], ".-")
@@ -50,6 +51,7 @@ def history_plots(out: Path, history, hard: list | None = None) -> None:
     axs[-1].set_xlabel("step")
     fig.tight_layout()
     save_figure(fig, out / "design.png")
+    return fig_j, fig
 
 
 def pareto_plot(out: Path, rows: list[dict], paper: list[dict]) -> None:

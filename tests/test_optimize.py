@@ -258,3 +258,20 @@ def test_rounding_never_keeps_a_design_that_strikes_the_tube():
     assert list(loop.choose(j, np.array([[hit, ok, ok], [hit, nan, ok]]))) == [1, 2]
     # No valid candidate at all: the least finite J is kept (its status says why).
     assert list(loop.choose(j, np.array([[hit, hit, mx.NO_EXIT], [hit, nan, hit]]))) == [0, 0]
+
+
+def test_objective_png_marks_the_hard_mode_j_of_each_integer_design(tmp_path):
+    from optimize import plots as pl
+
+    # (weight index, step, J, P/P0, F/F0, k_e, n, Δl): a smooth history at n = 2
+    history = [(0, s, 0.6 - 0.01 * s, 0.5, 0.7, 1e6 * (1 + 0.1 * s), 2.0, 2.7) for s in range(5)]
+    marks = [(0, 0.48, "start"), (4, 0.44, "Adam's best"), (4, 0.45, "Adam's last"),
+             (4, 0.435, "final (after the polish, full run)")]  # fmt: skip
+    fig_j, fig_d = pl.history_plots(tmp_path, history, hard=marks)
+    ax = fig_j.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    for (step, j, label), line in zip(marks, ax.get_lines()[3:]):
+        assert f"{label}, hard mode: J = {j:.4g}" in labels
+        assert (line.get_xdata()[0], line.get_ydata()[0]) == (step, j)
+    np.testing.assert_array_equal(fig_d.axes[1].get_lines()[0].get_ydata(), 2.0)  # n held
+    assert (tmp_path / "objective.png").stat().st_size > 0
