@@ -130,9 +130,9 @@ _step_one = jax.jit(_one)
 
 def step(z, count, state, lr, params, obj, bounds):
     """(z (K, 2), count (K,), Adam state, lr, params, obj (K,), bounds) → (z', state',
-    Terms at z), every weight in one program. K = 1 runs the unbatched program:
-    under vmap the rollout's stage conditionals become selects of both branches,
-    which cost 12.6 s of compilation on the default case against 8.8 s unbatched."""
+    Terms at z), every weight in one program. K = 1 runs the unbatched program: on
+    the default case it compiles in 8.8 s, the same step vmapped over one weight
+    in 12.6 s."""
     if np.shape(z)[0] > 1:
         return _step_many(z, count, state, lr, params, obj, bounds)
     first = functools.partial(jax.tree_util.tree_map, lambda a: a[0])
@@ -170,13 +170,18 @@ SCREEN = 24
 _INSIDE = 0.02
 
 
+def own_design(setup: Setup) -> np.ndarray:
+    """The config's own design, (1, 3): (k_e, n, Δl)."""
+    g = setup.base.gaskets
+    return np.array([[float(g.stiffness), float(g.count), float(g.spacing)]])
+
+
 def initial_state(setup: Setup, start: np.ndarray | None = None) -> State:
     """Adam at the config's own design, or at ``start`` (K, 3) integer-count designs
     (from ``screen``), each weight's count held at its start's."""
     k = int(np.size(setup.obj_smooth.weight))
     if start is None:
-        g = setup.base.gaskets
-        start = np.tile([float(g.stiffness), float(g.count), float(g.spacing)], (k, 1))
+        start = np.tile(own_design(setup), (k, 1))
     start = np.asarray(start, np.float64)
     z = np.stack([np.asarray(dz.to_unconstrained(dz.Design(*row), setup.bounds, _INSIDE))
                   for row in start])  # fmt: skip
@@ -211,9 +216,7 @@ def screen(setup: Setup, n: int, seed: int = 0):
     """The global phase: the config's own design and ``n`` screened designs in
     hard mode (``hard_terms`` blocks, the program the finish uses too), J
     formed per weight. Returns (best valid design per weight (K, 3), its hard J (K,))."""
-    g = setup.base.gaskets
-    own = np.array([[float(g.stiffness), float(g.count), float(g.spacing)]])
-    designs = np.concatenate([own, screen_designs(setup.bounds, n, seed)])
+    designs = np.concatenate([own_design(setup), screen_designs(setup.bounds, n, seed)])
     w = np.asarray(setup.obj_hard.weight)
     k = w.size
     block = k * N_CANDIDATES
