@@ -112,6 +112,26 @@ def kernels_per_vector_field(params):
     return len(re.findall(r"= \S+ fusion\(", hlo[hlo.index("ENTRY") :]))
 
 
+def step_body_size(compiled_text: str) -> tuple[int, int]:
+    """(instructions, kernels) in the innermost while-loop body of a compiled
+    program: the RK4 step of a rollout, its metrics update included."""
+    import re
+
+    comps, cur = {}, None
+    for line in compiled_text.splitlines():
+        m = re.match(r"^(?:ENTRY )?%?([\w.\-]+) \(.*\{$", line)
+        if m:
+            cur = comps.setdefault(m.group(1), [])
+        elif line.startswith("}"):
+            cur = None
+        elif cur is not None and "=" in line:
+            cur.append(line)
+    inner = [comps[b] for b in re.findall(r"body=%?([\w.\-]+)", compiled_text)
+             if b in comps and not any(" while(" in x for x in comps[b])]  # fmt: skip
+    body = max(inner, key=len)
+    return len(body), sum(" fusion(" in x for x in body)
+
+
 TRANSCENDENTAL = {"exp", "exp2", "log", "log1p", "expm1", "sin", "cos", "tan", "atan2", "sqrt",
                   "rsqrt", "tanh", "logistic", "pow", "erf"}  # fmt: skip
 
@@ -193,6 +213,9 @@ def main():
     # samples every 2.5 ms against the reference's every 1 ms: compare every 5 ms
     res["forward_dt2.5e-4_error_q"] = q_error(simulate(pc).trajectory.y[::2], ref[::5])
     res["kernels_per_vector_field"] = kernels_per_vector_field(p)
+    res["step_body_instructions"], res["step_body_kernels"] = step_body_size(
+        compiled_rollout.lower(p, tau).compile().as_text()
+    )
     print(f"sepjax forward: compile {res['compile_s']:.2f} s, smooth {res['forward_s']:.3f} s, "
           f"hard {res['forward_hard_s']:.3f} s, error {res['forward_error_q']:.2e}")  # fmt: skip
 
@@ -203,6 +226,13 @@ def main():
     t0 = time.perf_counter()
     grad_c = ob.value_and_grad_jit.lower(d, sm, obj).compile()
     res["grad_compile_s"] = time.perf_counter() - t0
+    # the same step body under forward mode, 3 tangents
+    res["step_body_instructions_jvp"], res["step_body_kernels_jvp"] = step_body_size(
+        grad_c.as_text()
+    )
+    print(f"RK4 step body: {res['step_body_instructions']} instructions, "
+          f"{res['step_body_kernels']} kernels; with 3 tangents "
+          f"{res['step_body_instructions_jvp']}, {res['step_body_kernels_jvp']}")  # fmt: skip
     grad_c(d, sm, obj)
     res["gradient_s"] = median_time(lambda: grad_c(d, sm, obj), rep)
     print(f"gradient: compile {res['grad_compile_s']:.2f} s, {res['gradient_s']:.3f} s")
