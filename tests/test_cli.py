@@ -210,17 +210,39 @@ def test_the_compilation_cache_folder_follows_the_environment(monkeypatch, tmp_p
         assert cli.cache_dir() is None
 
 
+# Runs `sepjax trim --json` and prints the persistent cache's hits and misses.
+_COUNT_CACHE = """
+import collections, sys, jax
+from sepjax import cli
+seen = collections.Counter()
+jax.monitoring.register_event_listener(lambda event, **kw: seen.update([event]))
+cli.main(["trim", "--json"])
+print("hits", seen["/jax/compilation_cache/cache_hits"],
+      "misses", seen["/jax/compilation_cache/cache_misses"], file=sys.stderr)
+"""
+
+
 def test_a_second_process_finds_its_programs_in_the_cache(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
-    env |= {"SEPJAX_CACHE_DIR": str(tmp_path / "xla")}
-    cmd = [sys.executable, "-m", "sepjax", "trim", "--json"]
-    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=120)
-    first = sorted(p.name for p in (tmp_path / "xla").iterdir())
-    assert first  # the trim solve's programs were written
-    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=120)
-    assert sorted(p.name for p in (tmp_path / "xla").iterdir()) == first  # read, none added
+    # every program written, however fast it compiles, so the count below is exact
+    env |= {
+        "SEPJAX_CACHE_DIR": str(tmp_path / "xla"),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+    }
+
+    def run():
+        out = subprocess.run([sys.executable, "-c", _COUNT_CACHE], env=env, check=True,
+                             capture_output=True, text=True, timeout=120)  # fmt: skip
+        _, hits, _, misses = out.stderr.split()[-4:]
+        return int(hits), int(misses)
+
+    hits, misses = run()
+    assert hits == 0 and misses > 0  # the trim solve compiled and was written
+    assert len(list((tmp_path / "xla").iterdir())) == misses
+    assert run() == (misses, 0)  # the second process reads every program back
     # switched off, nothing is written, not even to the default folder
     env |= {"SEPJAX_CACHE_DIR": "off", "HOME": str(tmp_path / "home")}
     env.pop("XDG_CACHE_HOME", None)
-    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=120)
+    subprocess.run([sys.executable, "-m", "sepjax", "trim", "--json"], env=env, check=True,
+                   capture_output=True, timeout=120)  # fmt: skip
     assert not (tmp_path / "home").exists()
