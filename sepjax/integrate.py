@@ -107,7 +107,10 @@ def _sample(carry: Carry, params):
 
 
 def _start(params, y0) -> Carry:
-    return Carry(jnp.zeros((), jnp.int64), y0, jnp.zeros((), bool), mx.init(params, y0))
+    carry = Carry(jnp.zeros((), jnp.int64), y0, jnp.zeros((), bool), mx.init(params, y0))
+    # strongly typed leaves, as a scan step returns them, so a carry that crosses
+    # a jit boundary (``simulate``'s segments) keeps one abstract type
+    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.result_type(a)), carry)
 
 
 def _advance(carry: Carry, params, temperature, n_chunks: int):
@@ -183,13 +186,7 @@ def _traced(fn):
     return counted
 
 
-def _first_carry(params) -> Carry:
-    # strongly typed, as _segment returns it, so the second segment reuses the first's program
-    carry = _start(params, initial_state(params))
-    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.result_type(a)), carry)
-
-
-_begin = jax.jit(_traced(_first_carry))
+_begin = jax.jit(_traced(lambda params: _start(params, initial_state(params))))
 _segment = jax.jit(_traced(_advance), static_argnums=3)
 _end = jax.jit(_traced(lambda carry, parts, params, temperature: _finish(
     carry, jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts), params, temperature)))  # fmt: skip
