@@ -331,7 +331,7 @@ def paper_cases(setup) -> list[dict]:
     n = 20.0
     sp = float(derive(base.replace(gaskets=base.gaskets.replace(count=n)), ["gaskets.spacing"],
                       concrete=True)["gaskets"].spacing)  # fmt: skip
-    # In the (weights, N_CANDIDATES) block the screen compiled: no new program.
+    # In the (weights, N_CANDIDATES) block the finish compiled: no new program.
     rows_k = len(jax.tree_util.tree_leaves(setup.obj_hard)[0])
     paper = np.resize(np.array(PAPER_STIFFNESS, float), loop.N_CANDIDATES)
     k = np.tile(paper, (rows_k, 1))

@@ -270,6 +270,7 @@ def test_objective_png_marks_the_hard_mode_j_of_each_integer_design(tmp_path):
     fig_j, fig_d = pl.history_plots(tmp_path, history, hard=marks)
     ax = fig_j.axes[0]
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert len(ax.get_lines()) == 3 + len(marks)  # J, P/P0, F/F0, then one per mark
     for (step, j, label), line in zip(marks, ax.get_lines()[3:]):
         assert f"{label}, hard mode: J = {j:.4g}" in labels
         assert (line.get_xdata()[0], line.get_ydata()[0]) == (step, j)
