@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import re
 import sys
 import time
 from pathlib import Path
@@ -33,11 +32,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sepjax import keypath
 from sepjax import metrics as mx
 from sepjax import trim as trim_mod
 from sepjax.case import prepare
 from sepjax.config import (
-    DEGREES,
     LIST,
     NUM,
     SCHEMA,
@@ -48,19 +47,11 @@ from sepjax.config import (
     read_toml,
 )
 from sepjax.integrate import rollout
+from sepjax.keypath import KeyPath
 from sepjax.params import DERIVED, derive
 from sepjax.reproduce import REGIONS, region_slices
 
-SCALARS = {
-    "pitch_sub_deg": lambda m: jnp.degrees(m.pitch_sub),
-    "pitch_uuv_deg": lambda m: jnp.degrees(m.pitch_uuv),
-    "peak_load_N": lambda m: m.peak_load,
-    "peak_gasket_force_N": lambda m: m.peak_gasket_force,
-    "load_fluctuation_N": lambda m: m.load_fluctuation,
-    "exit_time_s": lambda m: m.exit_time,
-    "exit_speed_mps": lambda m: m.exit_speed,
-    "min_clearance_mm": lambda m: 1e3 * m.min_clearance,
-}
+SCALARS = mx.SCALAR_OF
 TRIM_METRICS = {"thrust": "trim_thrust_N", "elevator_moment": "trim_elevator_moment_Nm"}
 HOLD_SIGMA = 0.005  # a held trim output's residual scale, relative to its value
 TABLE3 = tuple(f"table3.{side}.{r}_mm" for side in mx.SIDES for r in REGIONS)
@@ -68,7 +59,6 @@ METRICS = tuple(SCALARS) + tuple(TRIM_METRICS.values()) + TABLE3
 HOLD = {"thrust": "uuv.cd[0]", "elevator_moment": "uuv.cm[0]"}  # default coupled keys
 TRIM_INDEX = {"thrust": 0, "elevator_moment": 1}
 SPEC_KEYS = ("free", "tie", "hold", "search", "screen", "starts", "max_iterations", "seed")
-_KEY = re.compile(r"^(\w+)\.(\w+)(?:\[(\d+)\]|(\*))?$")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,14 +70,8 @@ class Free:
     high: float
 
     @property
-    def parts(self):
-        m = _KEY.match(self.key)
-        return (
-            m.group(1),
-            m.group(2),
-            None if m.group(3) is None else int(m.group(3)),
-            bool(m.group(4)),
-        )
+    def path(self) -> KeyPath:
+        return KeyPath.parse(self.key)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,18 +148,19 @@ def _number(where, v, positive=False):
 
 
 def _check_key(where, key, *, element_ok):
-    m = _KEY.match(key) if isinstance(key, str) else None
-    if m is None:
+    k = KeyPath.parse(key)
+    if k is None:
         _err(where, f"{key!r} must be section.key (or section.key[i], section.key* for a list)")
-    section, name = m.group(1), m.group(2)
+    section, name = k.section, k.name
+    element = k.index is not None or k.factor
     kind = SCHEMA.get(section, {}).get(name)
     if kind is None or section in ("sim", "sepjax"):
         _err(where, f"{key!r} is not a numeric config key of [env], [uuv], [sub], [tube], "
                     "[gaskets] or [launch]")  # fmt: skip
-    if kind == LIST and not (element_ok and (m.group(3) or m.group(4))):
+    if kind == LIST and not (element_ok and element):
         _err(where, f"{key!r} is a list: name one element, {section}.{name}[i], or a factor "
                     f"on all of it, {section}.{name}*")  # fmt: skip
-    if kind == NUM and (m.group(3) or m.group(4)):
+    if kind == NUM and element:
         _err(where, f"{key!r}: {section}.{name} is a number, not a list")
     if kind not in (NUM, LIST):
         _err(where, f"{key!r} is not a real-valued key (it is {kind})")
@@ -384,29 +369,15 @@ def hold_trim(params, hold: dict, rounds: int = 2):
             y, dy = jax.jvp(trimmed, (c0,), (jnp.ones_like(c0),))
             step = jnp.where(dy != 0, (y - value) / jnp.where(dy != 0, dy, 1.0), 0.0)
             params = _set(params, f, jnp.clip(c0 - step, low, high))
-    x, _, _ = trim_mod.newton(params)
-    return trim_mod.with_trim(params, x)
+    return keypath.retrim(params)
 
 
 def _get(params, f: Free):
-    section, name, index, _ = f.parts
-    v = getattr(getattr(params, section), name)
-    if index is not None:
-        return v[index]
-    return jnp.degrees(v) if (section == "uuv" and name in DEGREES) else v
+    return keypath.get(params, f.path)
 
 
 def _set(params, f: Free, value):
-    section, name, index, factor = f.parts
-    obj = getattr(params, section)
-    old = getattr(obj, name)
-    if factor:
-        new = jnp.asarray(old) * value
-    elif index is not None:
-        new = jnp.asarray(old).at[index].set(value)
-    else:
-        new = jnp.radians(value) if (section == "uuv" and name in DEGREES) else value
-    return params.replace(**{section: obj.replace(**{name: new})})
+    return keypath.put(params, f.path, value)
 
 
 def metric_vector(m: mx.Metrics, params, masks):
@@ -656,8 +627,10 @@ def calibrated_values(cfg: Config, spec: Spec, fitted) -> dict:
     base, _ = prepare(cfg)
     tree = as_run(base)
     run = as_run(fitted)
-    keys = [f.parts[:2] for f in spec.free] + [tuple(k.split(".")) for k in spec.tie]
-    keys += [Free(h[1], 0, 1).parts[:2] for h in spec.hold.values()]
+    keys = [(f.path.section, f.path.name) for f in spec.free] + [
+        tuple(k.split(".")) for k in spec.tie
+    ]
+    keys += [(KeyPath.parse(h[1]).section, KeyPath.parse(h[1]).name) for h in spec.hold.values()]
     for section, name in keys:
         tree[section][name] = run[section][name]
     for key in DERIVED:

@@ -37,6 +37,17 @@ SCALAR_LABELS = {
     "min_clearance_mm": ("minimum wall clearance", "mm"),
 }
 SCALARS = tuple(SCALAR_LABELS)
+# Each scalar metric from a Metrics in its SCALAR_LABELS unit (traceable).
+SCALAR_OF = {
+    "pitch_sub_deg": lambda m: jnp.degrees(m.pitch_sub),
+    "pitch_uuv_deg": lambda m: jnp.degrees(m.pitch_uuv),
+    "peak_load_N": lambda m: m.peak_load,
+    "peak_gasket_force_N": lambda m: m.peak_gasket_force,
+    "load_fluctuation_N": lambda m: m.load_fluctuation,
+    "exit_time_s": lambda m: m.exit_time,
+    "exit_speed_mps": lambda m: m.exit_speed,
+    "min_clearance_mm": lambda m: 1e3 * m.min_clearance,
+}
 
 
 class Metrics(NamedTuple):
