@@ -1,4 +1,5 @@
-"""The ``sepjax`` command: ``simulate``, ``trim``, ``sweep``, ``reproduce``, ``fit-hydro``, ``calibrate``."""
+"""The ``sepjax`` command: ``simulate``, ``trim``, ``sweep``, ``reproduce``, ``fit-hydro``,
+``calibrate``, ``sensitivity``."""
 
 from __future__ import annotations
 
@@ -122,6 +123,20 @@ def parser() -> argparse.ArgumentParser:
     ca.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
     ca.add_argument("--force", action="store_true", help=FORCE_HELP)
     ca.add_argument("--no-plots", action="store_true", help="skip fit.png")
+    se = sub.add_parser(
+        "sensitivity",
+        help="every summary metric's derivative with respect to every numeric key (MODEL.md §13)",
+        description="Forward-mode derivatives (smooth contact) of the summary metrics with "
+        "respect to every numeric config key outside [sim], each changed as a config file "
+        "would change it (derived keys and the trim solved again), as elasticities "
+        "d ln m / d ln p (per unit of p where p is 0 or an angle). Writes sensitivity.csv, "
+        "sensitivity.json and a tornado plot per metric (MODEL.md §13).",
+    )
+    _common(se)
+    se.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
+    se.add_argument("--force", action="store_true", help=FORCE_HELP)
+    se.add_argument("--json", action="store_true", help="print sensitivity.json to stdout")
+    se.add_argument("--no-plots", action="store_true", help="skip the tornado plots")
     return ap
 
 
@@ -394,6 +409,30 @@ def _calibrate_cmd(args) -> int:
     return 0
 
 
+def _sensitivity_cmd(args) -> int:
+    from sepjax import metrics as mx
+    from sepjax import sensitivity
+
+    cfg = Config.load(args.config, args.overrides)
+    prepare(cfg)  # bad input fails here, before any output
+    out = out_dir(args.out, args.force)
+    print(f"sepjax: differentiating {len(mx.SCALARS)} metrics in forward mode", file=sys.stderr)
+    r = sensitivity.run(cfg)
+    sensitivity.write(out, r, plots=not args.no_plots)
+    if args.json:
+        print(json.dumps(sensitivity.public(r)))
+    else:
+        for m in mx.SCALARS:
+            best = ", ".join(f"{k} {e:+.3g}" for k, e in sensitivity.top(r, m, 3))
+            print(f"  {m:<22s} {best}")
+    if r["status"] != "ok":
+        print(f"sepjax: warning: the smooth-mode run is not a valid separation (status "
+              f"{r['status']}); its derivatives describe a failed launch", file=sys.stderr)  # fmt: skip
+    print(f"wrote {out}/ (sensitivity.csv, sensitivity.json"
+          f"{', tornado plots' if not args.no_plots else ''})", file=sys.stderr if args.json else sys.stdout)  # fmt: skip
+    return 0
+
+
 def main(argv=None) -> int:
     setup_process()  # the application owns the process
     args = parser().parse_args(argv)
@@ -408,6 +447,8 @@ def main(argv=None) -> int:
             return _fit_hydro_cmd(args)
         if args.command == "calibrate":
             return _calibrate_cmd(args)
+        if args.command == "sensitivity":
+            return _sensitivity_cmd(args)
         return _simulate_cmd(args)
     except ConfigError as e:
         print(f"sepjax: error: {e}", file=sys.stderr)

@@ -246,3 +246,20 @@ def calibration(path: Path, fit: dict):
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
     save_figure(fig, path)
+
+
+def tornado(path: Path, items, metric: dict):
+    """Tornado chart of one metric: ``items`` [(key label, elasticity)], largest first."""
+    fig, ax = plt.subplots(figsize=(7, 0.38 * max(len(items), 1) + 1.6))
+    y = np.arange(len(items))
+    v = np.array([e for _, e in items], dtype=float)
+    ax.barh(y, v, color=np.where(v >= 0, "tab:red", "tab:blue"))
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_yticks(y, [k for k, _ in items], fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("elasticity ∂ln m/∂ln p (per unit of p where marked)")
+    value = "n/a" if metric["value"] is None else f"{metric['value']:.4g} {metric['unit']}"
+    ax.set_title(f"{metric['label']} ({value}): the {len(items)} largest", fontsize=10)
+    ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    save_figure(fig, path)

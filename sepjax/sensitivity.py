@@ -1,0 +1,225 @@
+"""``sepjax sensitivity``: every summary metric's derivative with respect to every
+numeric config key (MODEL.md §13).
+
+One forward-mode pass (``jax.jacfwd``: one tangent per key, all carried
+along one smooth-mode rollout) differentiates the eight scalar metrics of
+MODEL.md §9. A key changes the way a config file would change it: the
+derived defaults that depend on it are derived again and the trim is
+re-solved, its derivative taken by the implicit function theorem
+(``trim.newton``), not through the Newton iterations.
+
+Each derivative is reported as an elasticity ∂ ln m / ∂ ln p, or, where the
+key's value is zero or an angle, per unit of the key: ∂ ln m / ∂p (per degree
+for an angle).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from sepjax import keypath
+from sepjax import metrics as mx
+from sepjax.case import prepare
+from sepjax.config import KEYS, Config
+from sepjax.integrate import rollout
+from sepjax.keypath import KeyPath
+from sepjax.keys import LIST, NUM, TRIM
+from sepjax.params import DERIVED
+
+# Integration settings are numerics, not the launch: no sensitivities to them.
+SKIPPED_SECTIONS = ("sim", "sepjax")
+ELASTICITY, PER_UNIT = "elasticity", "per_unit"
+
+
+@dataclasses.dataclass(frozen=True)
+class Parameter:
+    """A numeric config key and its value as run (config units)."""
+
+    path: KeyPath
+    value: float
+    unit: str
+    derived: bool  # a derived default: its change reaches the keys derived from it
+
+    @property
+    def kind(self) -> str:
+        return PER_UNIT if (self.value == 0.0 or self.path.degrees) else ELASTICITY
+
+    @property
+    def label(self) -> str:
+        if self.kind == ELASTICITY:
+            return str(self.path)
+        return f"{self.path} (per {'deg' if self.path.degrees else self.unit or 'unit'})"
+
+
+def parameters(cfg: Config, params) -> list[Parameter]:
+    """Every real-valued key of ``cfg``'s sections but [sim], list elements one by one;
+    the trim keys only where they are given as numbers (else the trim solves them)."""
+    out = []
+    for section, table in KEYS.items():
+        if section in SKIPPED_SECTIONS:
+            continue
+        for name, k in table.items():
+            if k.kind == TRIM and cfg.needs_trim or k.kind not in (NUM, LIST, TRIM):
+                continue
+            if not hasattr(getattr(params, section), name):
+                continue
+            path = KeyPath(section, name)
+            value = np.asarray(keypath.get(params, path), np.float64)
+            derived = path.key in DERIVED and cfg.get(section, name) is None
+            if k.kind == LIST:
+                for i, v in enumerate(value.ravel()):
+                    out.append(Parameter(KeyPath(section, name, i), float(v), k.unit, False))
+            else:
+                out.append(Parameter(path, float(value), k.unit, derived))
+    return out
+
+
+def smooth_case(cfg: Config):
+    """The config's trimmed Params in smooth contact with exact 0/1 slots, and
+    the derived keys it computes."""
+    params, _ = prepare(cfg.with_values(sim={"contact": "smooth"}))
+    derived = tuple(k for k in DERIVED if cfg.get(*k.split(".")) is None)
+    return params, derived
+
+
+def metric_function(params, plist, derived, retrim: bool):
+    """f(x) -> (the (len(mx.SCALARS),) metrics, Metrics) with every key of ``plist`` at x."""
+
+    def f(x):
+        q, offsets = params, {}
+        for p, xi in zip(plist, x):
+            if p.derived:
+                offsets[p.path.key] = xi - p.value
+            else:
+                q = keypath.put(q, p.path, xi)
+        q = keypath.rederive(q, derived, offsets)
+        if retrim:
+            q = keypath.retrim(q)
+        m = rollout(q).metrics
+        return jnp.stack([mx.SCALAR_OF[k](m) for k in mx.SCALARS]), m
+
+    return f
+
+
+@functools.partial(jax.jit, static_argnames=("plist", "derived", "retrim"))
+def values_and_jacobian(params, *, plist, derived, retrim):
+    """(metrics (M,), ∂metric/∂key (M, P), Metrics) at the keys' values, one program
+    per key list (module level, so a second call with the same keys compiles nothing)."""
+    f = metric_function(params, plist, derived, retrim)
+
+    def both(x):
+        v, m = f(x)
+        return v, (v, m)
+
+    jac, (values, m) = jax.jacfwd(both, has_aux=True)(jnp.asarray([p.value for p in plist]))
+    return values, jac, m
+
+
+def jacobian(cfg: Config):
+    """(plist, metric values (M,), ∂metric/∂key (M, P), status code, params)."""
+    params, derived = smooth_case(cfg)
+    plist = tuple(parameters(cfg, params))
+    values, jac, m = values_and_jacobian(params, plist=plist, derived=derived,
+                                         retrim=cfg.needs_trim)  # fmt: skip
+    return plist, np.asarray(values), np.asarray(jac), int(mx.status(m)), params
+
+
+def elasticities(plist, values, jac):
+    """(M, P) ∂ ln m/∂ ln p, or ∂ ln m/∂p (per degree for an angle) where p is 0 or an
+    angle; NaN where the metric is zero or not finite."""
+    values = np.asarray(values)[:, None]
+    scale = np.array([1.0 if p.kind == PER_UNIT else p.value for p in plist])[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = jac * scale / values
+    return np.where(np.isfinite(values) & (values != 0), e, np.nan)
+
+
+def run(cfg: Config) -> dict:
+    """The sensitivity.json dictionary of ``cfg``."""
+    t0 = time.perf_counter()
+    plist, values, jac, status, params = jacobian(cfg)
+    e = elasticities(plist, values, jac)
+
+    def num(v):
+        v = float(v)
+        return v if math.isfinite(v) else None
+
+    return {
+        "contact": "smooth",
+        "status": mx.STATUS[status],
+        "metrics": {
+            k: {"value": num(v), "unit": mx.SCALAR_LABELS[k][1], "label": mx.SCALAR_LABELS[k][0]}
+            for k, v in zip(mx.SCALARS, values)
+        },  # fmt: skip
+        "parameters": {
+            str(p.path): {"value": p.value, "unit": p.unit, "kind": p.kind, "derived": p.derived}
+            for p in plist
+        },  # fmt: skip
+        "derivative": {
+            k: {str(p.path): num(jac[i, j]) for j, p in enumerate(plist)}
+            for i, k in enumerate(mx.SCALARS)
+        },  # fmt: skip
+        "elasticity": {
+            k: {str(p.path): num(e[i, j]) for j, p in enumerate(plist)}
+            for i, k in enumerate(mx.SCALARS)
+        },  # fmt: skip
+        "seconds": time.perf_counter() - t0,
+        "_plist": plist,
+    }
+
+
+def top(result: dict, metric: str, n: int = 10) -> list[tuple[str, float]]:
+    """The ``n`` keys of largest |elasticity| for ``metric``: (label, value), largest first."""
+    labels = {str(p.path): p.label for p in result["_plist"]}
+    row = [(labels[k], v) for k, v in result["elasticity"][metric].items() if v is not None]
+    return sorted(row, key=lambda kv: -abs(kv[1]))[:n]
+
+
+def csv_text(result: dict) -> str:
+    """sensitivity.csv: one row per metric, one column per key, elasticities."""
+    import csv
+    import io
+
+    keys = list(result["parameters"])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["metric", "unit", "value", *keys])
+    w.writerow(["kind", "", "", *(result["parameters"][k]["kind"] for k in keys)])
+    for m, info in result["metrics"].items():
+        row = result["elasticity"][m]
+        w.writerow([m, info["unit"], repr(info["value"]),
+                    *("" if row[k] is None else repr(row[k]) for k in keys)])  # fmt: skip
+    return buf.getvalue()
+
+
+def write(out, result: dict, *, plots: bool = True) -> list[str]:
+    """sensitivity.csv, sensitivity.json and one tornado_<metric>.png per metric."""
+    from pathlib import Path
+
+    from sepjax.files import write_json, write_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "sensitivity.csv", csv_text(result))
+    write_json(out / "sensitivity.json", public(result))
+    names = ["sensitivity.csv", "sensitivity.json"]
+    if plots:
+        from sepjax import plots as pl
+
+        for m in result["metrics"]:
+            name = f"tornado_{m}.png"
+            pl.tornado(out / name, top(result, m), result["metrics"][m])
+            names.append(name)
+    return names
+
+
+def public(result: dict) -> dict:
+    """``result`` without its private entries (for JSON)."""
+    return {k: v for k, v in result.items() if not k.startswith("_")}
