@@ -32,6 +32,9 @@ KEYS["sepjax"] = {"version": Key(STR, doc="the sepjax version that wrote the fil
 SCHEMA: dict[str, dict[str, str]] = {s: {n: k.kind for n, k in t.items()} for s, t in KEYS.items()}
 TRIM_KEYS = tuple(n for n, k in KEYS["uuv"].items() if k.kind == TRIM)
 DEGREES = tuple(n for n, k in KEYS["uuv"].items() if k.degrees)
+# Sections whose entries are not parameter keys; their own module reads them
+# (``[uncertainty]``: sepjax.uncertainty). Kept as given.
+FREE_TABLES = ("uncertainty",)
 
 
 class ConfigError(ValueError):
@@ -79,8 +82,14 @@ def validate_tree(tree: dict) -> dict:
     if not isinstance(tree, dict):
         raise ConfigError("config: must be a table of sections")
     for section, table in tree.items():
+        if section in FREE_TABLES:
+            if not isinstance(table, dict):
+                raise ConfigError(f"[{section}]: must be a table of keys")
+            out[section] = dict(table)
+            continue
         if section not in SCHEMA:
-            raise ConfigError(f"unknown section [{section}]{_suggest(section, SCHEMA)}")
+            known = [*SCHEMA, *FREE_TABLES]
+            raise ConfigError(f"unknown section [{section}]{_suggest(section, known)}")
         if not isinstance(table, dict):
             raise ConfigError(f"[{section}]: must be a table of keys")
         for key, v in table.items():
