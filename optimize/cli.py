@@ -4,6 +4,12 @@ python -m optimize [CONFIG] --weight W --steps N --out DIR [--set section.key=va
 python -m optimize [CONFIG] --weight W --evaluate [--design stiffness=..,count=..,spacing=..] [--json]
 python -m optimize [CONFIG] --pareto K --steps N --out DIR
 python -m optimize --resume DIR [--steps N]
+python -m optimize CONFIG --weight W --robust mean|cvar:0.9 [--samples M] --out DIR
+
+With --robust, CONFIG's [uncertainty] table gives the launch conditions
+(MODEL.md §13): the nominal optimum is found first, then refined against the
+mean or the CVaR of J over M sampled conditions, and both designs are scored
+in hard mode on a fresh sample of 256 conditions (result.json).
 """
 
 from __future__ import annotations
@@ -21,9 +27,10 @@ import jax
 import numpy as np
 
 from optimize import design as dz
-from optimize import loop, store
+from optimize import loop, robust, store
 from optimize import objective as ob
 from sepjax import metrics as mx
+from sepjax import uncertainty as un
 from sepjax.case import prepare
 from sepjax.cli import EXIT_USAGE, FORCE_HELP, out_dir, setup_process
 from sepjax.config import Config, ConfigError, as_run
@@ -63,6 +70,17 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--checkpoint-every", type=int, default=5, metavar="N",
                     help="write a checkpoint every N steps (default 5)")  # fmt: skip
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    ap.add_argument("--robust", metavar="MEASURE",
+                    help="minimise the mean or cvar:a (e.g. cvar:0.9) of J over the conditions "
+                    "of the config's [uncertainty] table (MODEL.md §13)")  # fmt: skip
+    ap.add_argument("--samples", type=int, metavar="M",
+                    help="with --robust: conditions per step (default: [uncertainty] samples, "
+                    f"else {un.SETTINGS['samples']})")  # fmt: skip
+    ap.add_argument("--robust-steps", type=int, metavar="N",
+                    help=f"with --robust: Adam steps on the robust objective (default {robust.STEPS})")  # fmt: skip
+    ap.add_argument("--fresh-samples", type=int, default=robust.FRESH_SAMPLES, metavar="M",
+                    help="with --robust: conditions of the final hard-mode evaluation "
+                    f"(default {robust.FRESH_SAMPLES})")  # fmt: skip
     return ap
 
 
@@ -87,6 +105,20 @@ def _check_args(a):
         _bad("--checkpoint-every", a.checkpoint_every, "an integer >= 1")
     if a.pareto is not None and a.pareto < 2:
         _bad("--pareto", a.pareto, "an integer >= 2")
+    if a.robust is not None:
+        robust.parse_measure(a.robust)
+        for flag, given in (("--pareto", a.pareto is not None), ("--evaluate", a.evaluate),
+                            ("--resume", a.resume is not None)):  # fmt: skip
+            if given:
+                raise ConfigError(f"--robust: cannot be combined with {flag}")
+    elif a.samples is not None or a.robust_steps is not None:
+        raise ConfigError("--samples, --robust-steps: only with --robust")
+    if a.samples is not None and a.samples < 2:
+        _bad("--samples", a.samples, "an integer >= 2")
+    if a.robust_steps is not None and a.robust_steps < 1:
+        _bad("--robust-steps", a.robust_steps, "an integer >= 1")
+    if a.fresh_samples < 1:
+        _bad("--fresh-samples", a.fresh_samples, "an integer >= 1")
     if a.resume is None and a.pareto is None and a.weight is None:
         raise ConfigError("--weight: required (a number in [0, 1]) unless --pareto or --resume")
 
@@ -223,7 +255,9 @@ def _metrics_row(terms, i, params) -> dict:
     return mx.summary(m, params)
 
 
-def _finish(out, s, setup, state, interrupted, *, plots=True):
+def _conclude(s, setup, state, interrupted):
+    """The hard-mode results of every weight (result.json rows) and the first weight's
+    candidates' J, from the candidates, the polish and the full-run check."""
     designs, searched, tried = loop.candidates(state, setup)
     designs, searched = loop.polish(setup, designs, searched)
     winners = loop.verify(setup, designs)
@@ -248,6 +282,11 @@ def _finish(out, s, setup, state, interrupted, *, plots=True):
             "metrics": _metrics_row(winners, i, params),
             "steps": state.step, "interrupted": interrupted, "contact": "hard",
         })  # fmt: skip
+    return results, tried
+
+
+def _finish(out, s, setup, state, interrupted, *, plots=True):
+    results, tried = _conclude(s, setup, state, interrupted)
     results = _keep_better_on_disk(out, results)
     if not s["pareto"]:
         r = results[0]
@@ -344,6 +383,97 @@ def paper_cases(setup) -> list[dict]:
     return rows
 
 
+def _robust(a) -> int:
+    """The nominal optimum, then its robust refinement, both scored on a fresh sample."""
+    measure = robust.parse_measure(a.robust)
+    cfg = Config.load(a.config, a.overrides)
+    unc = un.of_config(cfg)
+    if unc is None or not unc.distributions:
+        raise ConfigError("--robust: the config has no [uncertainty] table naming a key "
+                          '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)')  # fmt: skip
+    base, _ = prepare(cfg)
+    n_max = base.gaskets.max_count
+    m = a.samples or unc.samples
+    c = robust.conditions(cfg, unc, n_max, m, unc.seed)
+    fresh = robust.conditions(cfg, unc, n_max, a.fresh_samples,
+                              unc.seed + robust.FRESH_SEED_OFFSET)  # fmt: skip
+    out = out_dir(a.out, a.force)
+    steps, rsteps = a.steps or loop.STEPS, a.robust_steps or robust.STEPS
+    setup, refs = loop.prepare(base, [a.weight], temperature=a.temperature)
+    out.mkdir(parents=True, exist_ok=True)
+    s = _settings(a, [a.weight], refs, steps) | {
+        "robust": str(measure), "samples": m, "seed": unc.seed, "robust_steps": rsteps,
+        "uncertainty": {str(d.path): cfg.values["uncertainty"].get(str(d.path)) for d in unc.distributions}}  # fmt: skip
+    tree = as_run(base)
+    tree["uncertainty"] = cfg.values["uncertainty"]
+    store.write_toml(out / "config.toml", tree)
+    write_json(out / "run.json", s)
+    t0 = time.perf_counter()
+    start = loop.screen(setup, a.screen)[0] if a.screen > 0 else None
+    state = loop.initial_state(setup, start)
+    for _ in range(steps):
+        state = loop.advance(state, setup, a.lr, steps)
+    nominal = _conclude(s, setup, state, False)[0][0]
+    nd = nominal["design"]
+    nd = np.array([nd["stiffness"], float(nd["count"]), nd["spacing"]])
+    print(f"optimize: nominal optimum k_e = {nd[0]:.6g} N/m, n = {int(nd[1])}, Δl = {nd[2]:.6g} m, "
+          f"hard-mode J = {nominal['objective']:.5g} ({time.perf_counter() - t0:.0f} s); "
+          f"now {rsteps} steps on the {measure} of J over {m} conditions", file=sys.stderr)  # fmt: skip
+
+    def progress(i, v):
+        print(f"optimize: robust step {i}/{rsteps}: smooth {measure} of J = {v:.5g}",
+              file=sys.stderr)  # fmt: skip
+
+    r = robust.optimise(setup, nd, c, measure, steps=rsteps, lr=a.lr, progress=progress)
+    print(f"optimize: scoring both designs in hard mode on {fresh.size} fresh conditions",
+          file=sys.stderr)  # fmt: skip
+    ev = robust.evaluate(setup, np.stack([r["design"], nd]), fresh, measure, m)
+    winner = loop.verify(setup, r["design"][None])
+    k, n, sp = (float(v) for v in r["design"])
+    params = dz.apply(setup.hard, dz.Design(k, n, sp))
+    labels = ("nominal optimum", "Adam's best", "Adam's last", "n + 1", "n - 1")
+    result = {
+        "weight": float(a.weight),
+        "objective": r["objective"],
+        "design": {"stiffness": k, "count": int(round(n)), "spacing": sp},
+        "nominal_J": float(winner.objective[0]),
+        "metrics": _metrics_row(winner, 0, params),
+        "robust": {"measure": str(measure), "samples": m, "seed": unc.seed,
+                   "keys": list(s["uncertainty"]), "contact": "hard",
+                   "status": mx.STATUS[r["status"]], "steps": len(r["history"]),
+                   "interrupted": r["interrupted"], "search_steps": r["search_steps"],
+                   "candidates": [{"label": lab, "design": dz.Design(*d).as_dict(), "objective": float(v)}
+                                  for lab, d, v in zip(labels, r["candidates"], r["candidate_objectives"])]},
+        "nominal_optimum": {"design": nominal["design"], "objective": nominal["objective"],
+                            "robust_objective": float(r["candidate_objectives"][0]),
+                            "metrics": nominal["metrics"]},
+        "evaluation": {"samples": fresh.size, "seed": unc.seed + robust.FRESH_SEED_OFFSET,
+                       "contact": "hard", "run": "full", "measure": str(measure),
+                       "robust_design": ev[0], "nominal_optimum": ev[1],
+                       "p90_J_margin": _margin(ev, "p90"), "mean_J_margin": _margin(ev, "mean")},
+    }  # fmt: skip
+    store.write_toml(out / "best.toml", as_run(params) | {"uncertainty": cfg.values["uncertainty"]})
+    write_json(out / "result.json", result)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["step", "robust_objective_smooth", "stiffness", "count", "spacing"])
+    w.writerows([[repr(float(v)) for v in row] for row in r["history"]])
+    write_text(out / "robust_history.csv", buf.getvalue())
+    e0, e1 = ev
+    print(f"robust design: k_e = {k:.6g} N/m, n = {int(round(n))}, Δl = {sp:.6g} m; {measure} of "
+          f"hard-mode J = {r['objective']:.5g} (nominal optimum {r['candidate_objectives'][0]:.5g})")  # fmt: skip
+    print(f"fresh sample of {fresh.size}: p90 J {e0['objective']['p90']:.5g} against the nominal "
+          f"optimum's {e1['objective']['p90']:.5g}; mean {e0['objective']['mean']:.5g} against "
+          f"{e1['objective']['mean']:.5g}")  # fmt: skip
+    print(f"wrote {out}/")
+    return 0
+
+
+def _margin(ev, stat):
+    a, b = ev[1]["objective"][stat], ev[0]["objective"][stat]
+    return None if a is None or b is None else float(a - b)
+
+
 def main(argv=None) -> int:
     setup_process()  # the application owns the process
     a = parser().parse_args(argv)
@@ -353,6 +483,8 @@ def main(argv=None) -> int:
             if a.weight is None:
                 raise ConfigError("--weight: required with --evaluate (a number in [0, 1])")
             return _evaluate(a)
+        if a.robust is not None:
+            return _robust(a)
         return _optimize(a)
     except ConfigError as e:
         print(f"optimize: error: {e}", file=sys.stderr)

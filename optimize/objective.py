@@ -81,7 +81,11 @@ def penalty(m: Metrics, d: dz.Design, params):
 def terms(d: dz.Design, params, obj: Objective) -> Terms:
     """J and its parts for design ``d`` on ``params`` (pure; jit/vmap/jacfwd it)."""
     p = dz.apply(params, d)
-    m = rollout(p, temperature=obj.temperature).metrics
+    return score(rollout(p, temperature=obj.temperature).metrics, d, p, obj)
+
+
+def score(m: Metrics, d: dz.Design, p, obj: Objective) -> Terms:
+    """J and its parts from the metrics ``m`` of design ``d`` run on ``p``."""
     pitch, load = m.soft_pitch / obj.pitch_ref, m.soft_load / obj.load_ref
     pen = penalty(m, d, p)
     return Terms(combine(obj.weight, pitch, load, pen), pitch, load, pen, m)

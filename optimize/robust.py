@@ -1,0 +1,296 @@
+"""Robust gasket design (MODEL.md §13): J over sampled launch conditions.
+
+The conditions come from the config's ``[uncertainty]`` table
+(``sepjax.uncertainty``), drawn once from its seed, so every step sees the
+same M conditions (common random numbers). A design's robust objective is a
+risk measure of its M values of J (each normalised by the nominal baseline,
+so J = 1 is the config's own design at nominal conditions):
+
+* ``mean``: their average;
+* ``cvar:a``: the conditional value at risk at level a, the mean of the worst
+  (1 − a)·M values (the discrete Rockafellar–Uryasev form: a fractional count
+  weights the next value by its fraction). ``cvar:0`` is the mean.
+
+``optimise`` starts from the nominal optimum (``optimize.loop``), takes Adam
+steps on the smooth robust objective at its count (one vmapped batch of M
+conditions per step, forward-mode gradient), and keeps the best of the
+nominal optimum, Adam's best and last design and the best one's n ± 1 by the
+hard-mode robust objective. ``evaluate`` scores designs in hard mode on the
+full run over a fresh sample.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from optimize import design as dz
+from optimize import loop
+from optimize import objective as ob
+from sepjax import metrics as mx
+from sepjax import uncertainty as un
+from sepjax.config import ConfigError
+from sepjax.integrate import rollout
+from sepjax.keypath import KeyPath
+from sepjax.params import DERIVED
+
+FRESH_SAMPLES = 256  # conditions of the final, fresh evaluation (at least)
+FRESH_SEED_OFFSET = 1_000_003  # the fresh sample's seed: the config's seed plus this
+STEPS = 10  # Adam steps on the robust objective by default
+
+
+@dataclasses.dataclass(frozen=True)
+class Measure:
+    """``mean`` or ``cvar`` at ``level`` in [0, 1)."""
+
+    kind: str
+    level: float = 0.0
+
+    def __str__(self):
+        return "mean" if self.kind == "mean" else f"cvar:{self.level:g}"
+
+
+def parse_measure(text: str) -> Measure:
+    """``mean`` or ``cvar:a`` with a in [0, 1); one-line ConfigError otherwise."""
+    if text == "mean":
+        return Measure("mean")
+    kind, _, level = text.partition(":")
+    try:
+        a = float(level)
+    except ValueError:
+        a = math.nan
+    if kind != "cvar" or not (0.0 <= a < 1.0):
+        raise ConfigError(f"--robust {text!r}: must be mean or cvar:a with a in [0, 1), "
+                          "e.g. cvar:0.9")  # fmt: skip
+    return Measure("cvar", a)
+
+
+def cvar(j, level: float):
+    """The mean of the worst (1 − level)·M values of ``j`` (M,), a fractional last one
+    weighted by its fraction (traceable; level 0 gives the mean)."""
+    m = j.shape[-1]
+    k = (1.0 - level) * m
+    worst = -jnp.sort(-j, axis=-1)  # descending
+    w = jnp.clip(k - jnp.arange(m), 0.0, 1.0)  # 1 for the first ⌊k⌋, then the fraction
+    return jnp.sum(worst * w, axis=-1) / k
+
+
+def aggregate(j, measure: Measure):
+    """The robust objective of J values (…, M)."""
+    return jnp.mean(j, axis=-1) if measure.kind == "mean" else cvar(j, measure.level)
+
+
+@dataclasses.dataclass(frozen=True)
+class Conditions:
+    """M sampled conditions and how to apply them."""
+
+    signature: tuple  # uncertainty.signature: the keys and whether relative
+    rows: dict  # {key: (M,) or (M, N_max)}
+    derived: tuple  # derived keys computed again under a condition
+    retrim: bool
+
+    @property
+    def size(self) -> int:
+        return len(next(iter(self.rows.values()))) if self.rows else 0
+
+
+def conditions(cfg, unc: un.Uncertainty, max_count: int, samples: int, seed: int) -> Conditions:
+    """The conditions of ``unc`` for designs on ``cfg`` (the design sets Δl, so the
+    gasket spacing is not derived again)."""
+    for d in unc.distributions:
+        if d.path.key == "gaskets.stiffness" and not d.relative:
+            raise ConfigError(
+                "uncertainty.gaskets.stiffness: the optimiser sets k_e; give a relative "
+                'tolerance, e.g. "relative_normal:0:0.1"'
+            )
+    derived = tuple(k for k in DERIVED if cfg.get(*k.split(".")) is None and k != "gaskets.spacing")
+    rows = un.draw(unc, max_count, samples, seed)
+    return Conditions(un.signature(unc), rows, derived, cfg.needs_trim)
+
+
+def given(cfg, rows: dict) -> Conditions:
+    """Conditions of chosen values {key: (M,) values} (a grid over the envelope)."""
+    paths = [KeyPath.parse(k) for k in rows]
+    return dataclasses.replace(
+        conditions(cfg, un.Uncertainty(()), 2, 1, 0),
+        signature=tuple((p, False) for p in paths),
+        rows={k: np.asarray(v, np.float64) for k, v in rows.items()},
+    )
+
+
+def sample_terms(d: dz.Design, params, obj: ob.Objective, c: Conditions) -> ob.Terms:
+    """Terms of design ``d`` under every condition of ``c`` (leading axis M; traceable)."""
+    p = dz.apply(params, d)
+
+    def one(row):
+        q = un.apply_keys(p, c.signature, row, c.derived, c.retrim)
+        return ob.score(rollout(q, temperature=obj.temperature).metrics, d, q, obj)
+
+    return jax.vmap(one)({k: jnp.asarray(v) for k, v in c.rows.items()})
+
+
+def robust_value(d, params, obj, c: Conditions, measure: Measure):
+    t = sample_terms(d, params, obj, c)
+    return aggregate(t.objective, measure), t
+
+
+@jax.jit
+def _hard_block(k, n, s, params, obj, c):
+    """Sample Terms of C designs (C,) under every condition: (C, M)."""
+    return jax.vmap(lambda a, b, e: sample_terms(dz.Design(a, b, e), params, obj, c))(k, n, s)
+
+
+def _flatten_conditions(c: Conditions):
+    return (c.rows,), (c.signature, c.derived, c.retrim)
+
+
+def _unflatten_conditions(aux, children):
+    return Conditions(aux[0], children[0], aux[1], aux[2])
+
+
+jax.tree_util.register_pytree_node(Conditions, _flatten_conditions, _unflatten_conditions)
+jax.tree_util.register_static(Measure)
+
+
+def hard_block(designs, params, obj, c: Conditions, measure: Measure):
+    """(robust objective (C,), status (C,): OK only when every condition separates,
+    Terms (C, M)) of the designs (C, 3) in hard mode."""
+    designs = np.asarray(designs, np.float64)
+    t = _hard_block(*(jnp.asarray(designs[:, i]) for i in range(3)), params, obj, c)
+    st = mx.status(t.metrics)
+    worst = np.where(np.all(st == mx.OK, axis=1), mx.OK, np.max(st, axis=1))
+    return np.asarray(aggregate(t.objective, measure)), worst, t
+
+
+@jax.jit
+def _robust_step(z, count, state, lr, params, obj, bounds, c, measure):
+    def f(z):
+        v, t = robust_value(dz.from_unconstrained(z, count, bounds), params, obj, c, measure)
+        return v, (v, t.objective)
+
+    g, (v, js) = jax.jacfwd(f, has_aux=True)(z)
+    ok = jnp.isfinite(v) & jnp.all(jnp.isfinite(g))
+    upd, new_state = loop.ADAM.update(jnp.where(ok, g, 0.0), state, z)
+    new_state = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), new_state, state)
+    return jnp.where(ok, z - lr * upd, z), new_state, v, js
+
+
+def scalar_objective(o: ob.Objective) -> ob.Objective:
+    """The first weight's Objective of a (K,)-batched one, as plain floats."""
+    return ob.Objective(*(float(np.ravel(np.asarray(v))[0]) for v in
+                          (o.weight, o.pitch_ref, o.load_ref, o.tau_pitch, o.tau_load)))  # fmt: skip
+
+
+def with_steps(params, n: int):
+    return params.replace(sim=params.sim.replace(n_steps=int(n)))
+
+
+def chunks(c: Conditions, size: int):
+    """``c`` in blocks of ``size`` conditions, the last padded with its own last row:
+    yields (block, how many of its rows are real)."""
+    for lo in range(0, c.size, size):
+        part = {k: v[lo : lo + size] for k, v in c.rows.items()}
+        real = len(next(iter(part.values())))
+        part = {k: np.concatenate([v, np.repeat(v[-1:], size - real, 0)]) for k, v in part.items()}
+        yield dataclasses.replace(c, rows=part), real
+
+
+def full_run_block(setup: loop.Setup, pair, c: Conditions, size: int):
+    """Hard-mode, full-run sample Terms of two designs ``pair`` (2, 3) under every
+    condition of ``c``, in blocks of ``size`` conditions (one compiled program for
+    the search length and the final evaluation): Terms (2, c.size)."""
+    obj = scalar_objective(setup.obj_hard)
+    parts = []
+    for block, real in chunks(c, size):
+        _, _, t = hard_block(pair, setup.hard, obj, block, Measure("mean"))
+        parts.append(jax.tree_util.tree_map(lambda a, r=real: np.asarray(a)[:, :r], t))
+    return jax.tree_util.tree_map(lambda *a: np.concatenate(a, axis=1), *parts)
+
+
+def search_length(setup: loop.Setup, c: Conditions, design) -> int:
+    """Steps past the slowest exit of ``design`` over the conditions (hard mode, full run)."""
+    t = full_run_block(setup, np.stack([design, design]), c, c.size)
+    exits = np.asarray(t.metrics.exit_time)
+    slowest = float(np.nanmax(exits)) if np.any(np.isfinite(exits)) else math.inf
+    return loop.search_steps(setup.base, slowest)
+
+
+def optimise(setup: loop.Setup, nominal, c: Conditions, measure: Measure, *, steps: int,
+             lr: float, progress=None):  # fmt: skip
+    """Adam on the robust objective from the nominal optimum ``nominal`` (3,).
+
+    Returns a dict: the chosen design (3,), its hard robust objective on the M
+    conditions, every candidate's, Adam's history [(step, smooth robust J)] and
+    whether it was interrupted.
+    """
+    n_search = search_length(setup, c, nominal)
+    smooth = with_steps(setup.smooth, n_search)
+    obj_s = scalar_objective(setup.obj_smooth)
+    b = setup.bounds
+    count = jnp.asarray(float(nominal[1]))
+    z = dz.to_unconstrained(dz.Design(*nominal), b, 0.02)
+    state = loop.ADAM.init(z)
+    best_z, best_v, history, interrupted = z, np.inf, [], False
+    try:
+        for i in range(steps):
+            rate = loop.learning_rate(i, lr, steps)
+            z_new, state, v, _ = _robust_step(z, count, state, rate, smooth, obj_s, b, c, measure)
+            v = float(v)
+            history.append((i, v, *np.asarray(loop.designs_of(z[None], count[None], b))[0]))
+            if np.isfinite(v) and v < best_v:
+                best_z, best_v = z, v
+            z = z_new
+            if progress is not None:
+                progress(i + 1, v)
+    except KeyboardInterrupt:
+        interrupted = True
+    best = loop.designs_of(best_z[None], count[None], b)[0]
+    last = loop.designs_of(z[None], count[None], b)[0]
+    up, down = best.copy(), best.copy()
+    up[1], down[1] = min(best[1] + 1, b.count_max), max(best[1] - 1, b.count_min)
+    for d in (up, down):
+        d[2] = min(d[2], float(b.spacing_max(d[1])))
+    cand = np.stack([np.asarray(nominal, np.float64), best, last, up, down])
+    # Scored on the full run in pairs: the program of ``search_length`` and ``evaluate``.
+    pairs = np.concatenate([cand, cand[-1:]])
+    t = [full_run_block(setup, pairs[i : i + 2], c, c.size) for i in range(0, 6, 2)]
+    j = np.concatenate([np.asarray(x.objective) for x in t])[:5]
+    st = np.concatenate([mx.status(x.metrics) for x in t])[:5]
+    values = np.asarray(aggregate(jnp.asarray(j), measure))
+    status = np.where(np.all(st == mx.OK, axis=1), mx.OK, np.max(st, axis=1))
+    pick = int(loop.choose(values[None], status[None])[0])
+    return {"design": cand[pick], "objective": float(values[pick]), "status": int(status[pick]),
+            "candidates": cand, "candidate_objectives": values, "history": history,
+            "search_steps": n_search, "interrupted": interrupted}  # fmt: skip
+
+
+def distribution(values) -> dict:
+    v = np.asarray(values, np.float64)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {"mean": None, "p90": None, "max": None}
+    return {"mean": float(np.mean(v)), "p90": float(np.quantile(v, 0.9)), "max": float(np.max(v))}
+
+
+def evaluate(setup: loop.Setup, pair, c: Conditions, measure: Measure, size: int) -> list[dict]:
+    """Two designs ``pair`` (2, 3) in hard mode on the full run under every condition of
+    ``c`` (blocks of ``size``): the distribution of J, sub-vehicle pitch [deg] and peak
+    load [N], the measure's value and the share of conditions that separate cleanly."""
+    t = full_run_block(setup, np.asarray(pair, np.float64), c, size)
+    st = mx.status(t.metrics)
+    values = np.asarray(aggregate(jnp.asarray(t.objective), measure))
+    out = []
+    for i in range(2):
+        out.append({
+            "objective": distribution(np.asarray(t.objective)[i]),
+            "robust_objective": float(values[i]),
+            "pitch_sub_deg": distribution(np.degrees(np.asarray(t.metrics.pitch_sub)[i])),
+            "peak_load_N": distribution(np.asarray(t.metrics.peak_load)[i]),
+            "valid_fraction": float(np.mean(st[i] == mx.OK)),
+            "statuses": {mx.STATUS[s]: int(np.sum(st[i] == s)) for s in np.unique(st[i])},
+        })  # fmt: skip
+    return out
