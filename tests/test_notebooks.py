@@ -12,6 +12,7 @@ EXPECT = {
     "01_reproduce_paper.py": (["holds", "paper"], 1),
     "02_gradient_design.py": (["finite difference", "hard-mode J"], 1),
     "03_batch_tradeoff.py": (["runs;", "valid separations;", "'strike':", "deg,"], 1),
+    "04_robust_design.py": (["the largest elasticity is", "p90 margin", "across"], 2),
 }
 
 
