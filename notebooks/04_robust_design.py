@@ -69,7 +69,7 @@ work = Path(tempfile.mkdtemp())
 (work / "case.toml").write_text(
     '[uncertainty]\nseed = 0\nsamples = 8\n"uuv.speed" = "uniform:0.5:2.0"\n'
 )
-sizes = (["--steps", "2", "--robust-steps", "2", "--screen", "0", "--fresh-samples", "64"]
+sizes = (["--steps", "2", "--robust-steps", "2", "--screen", "0", "--fresh-samples", "16"]
          if SMALL else [])  # fmt: skip
 args = [str(work / "case.toml"), *sum((["--set", s] for s in SHORT), []), "--weight", "0.5",
         "--robust", "cvar:0.9", "--out", str(work / "run"), *sizes]  # fmt: skip
@@ -92,9 +92,9 @@ from sepjax.case import prepare
 
 base, _ = prepare(Config.load(work / "case.toml", SHORT))
 setup, _ = loop.prepare(base, [0.5])
-speeds = np.linspace(0.5, 2.0, 8 * (1 if SMALL else 3))
-block = r["robust"]["samples"]
-grid = robust.given(Config.load(work / "case.toml", SHORT), {"uuv.speed": speeds})
+block = r["robust"]["samples"]  # the blocks the run compiled
+speeds = np.linspace(0.5, 2.0, block * (1 if SMALL else 3))
+grid = robust.given(Config.load(work / "case.toml", SHORT), base, {"uuv.speed": speeds}, block)
 pair = np.array([[d["stiffness"], d["count"], d["spacing"]]
                  for d in (r["design"], r["nominal_optimum"]["design"])], float)  # fmt: skip
 t = robust.full_run_block(setup, pair, grid, block)

@@ -78,6 +78,9 @@ def parser() -> argparse.ArgumentParser:
                     f"else {un.SETTINGS['samples']})")  # fmt: skip
     ap.add_argument("--robust-steps", type=int, metavar="N",
                     help=f"with --robust: Adam steps on the robust objective (default {robust.STEPS})")  # fmt: skip
+    ap.add_argument("--nominal", type=Path, metavar="DIR",
+                    help="with --robust: take the nominal optimum from DIR/result.json of an "
+                    "earlier run at the same weight instead of searching for it")  # fmt: skip
     ap.add_argument("--fresh-samples", type=int, default=robust.FRESH_SAMPLES, metavar="M",
                     help="with --robust: conditions of the final hard-mode evaluation "
                     f"(default {robust.FRESH_SAMPLES})")  # fmt: skip
@@ -111,8 +114,8 @@ def _check_args(a):
                             ("--resume", a.resume is not None)):  # fmt: skip
             if given:
                 raise ConfigError(f"--robust: cannot be combined with {flag}")
-    elif a.samples is not None or a.robust_steps is not None:
-        raise ConfigError("--samples, --robust-steps: only with --robust")
+    elif a.samples is not None or a.robust_steps is not None or a.nominal is not None:
+        raise ConfigError("--samples, --robust-steps, --nominal: only with --robust")
     if a.samples is not None and a.samples < 2:
         _bad("--samples", a.samples, "an integer >= 2")
     if a.robust_steps is not None and a.robust_steps < 1:
@@ -392,28 +395,35 @@ def _robust(a) -> int:
         raise ConfigError("--robust: the config has no [uncertainty] table naming a key "
                           '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)')  # fmt: skip
     base, _ = prepare(cfg)
-    n_max = base.gaskets.max_count
     m = a.samples or unc.samples
-    c = robust.conditions(cfg, unc, n_max, m, unc.seed)
-    fresh = robust.conditions(cfg, unc, n_max, a.fresh_samples,
-                              unc.seed + robust.FRESH_SEED_OFFSET)  # fmt: skip
+    c = robust.conditions(cfg, unc, base, m, unc.seed)
+    fresh = robust.conditions(cfg, unc, base, a.fresh_samples,
+                              unc.seed + robust.FRESH_SEED_OFFSET, block=m)  # fmt: skip
+    known = _read_nominal(a.nominal, a.weight) if a.nominal is not None else None
     out = out_dir(a.out, a.force)
     steps, rsteps = a.steps or loop.STEPS, a.robust_steps or robust.STEPS
     setup, refs = loop.prepare(base, [a.weight], temperature=a.temperature)
     out.mkdir(parents=True, exist_ok=True)
     s = _settings(a, [a.weight], refs, steps) | {
-        "robust": str(measure), "samples": m, "seed": unc.seed, "robust_steps": rsteps,
-        "uncertainty": {str(d.path): cfg.values["uncertainty"].get(str(d.path)) for d in unc.distributions}}  # fmt: skip
+        "robust": str(measure),
+        "samples": m,
+        "seed": unc.seed,
+        "robust_steps": rsteps,
+        "uncertainty": un.flatten(cfg.values["uncertainty"]),
+    }
     tree = as_run(base)
     tree["uncertainty"] = cfg.values["uncertainty"]
     store.write_toml(out / "config.toml", tree)
     write_json(out / "run.json", s)
     t0 = time.perf_counter()
-    start = loop.screen(setup, a.screen)[0] if a.screen > 0 else None
-    state = loop.initial_state(setup, start)
-    for _ in range(steps):
-        state = loop.advance(state, setup, a.lr, steps)
-    nominal = _conclude(s, setup, state, False)[0][0]
+    if known is not None:
+        nominal = known
+    else:
+        start = loop.screen(setup, a.screen)[0] if a.screen > 0 else None
+        state = loop.initial_state(setup, start)
+        for _ in range(steps):
+            state = loop.advance(state, setup, a.lr, steps)
+        nominal = _conclude(s, setup, state, False)[0][0]
     nd = nominal["design"]
     nd = np.array([nd["stiffness"], float(nd["count"]), nd["spacing"]])
     print(f"optimize: nominal optimum k_e = {nd[0]:.6g} N/m, n = {int(nd[1])}, Δl = {nd[2]:.6g} m, "
@@ -439,7 +449,7 @@ def _robust(a) -> int:
         "nominal_J": float(winner.objective[0]),
         "metrics": _metrics_row(winner, 0, params),
         "robust": {"measure": str(measure), "samples": m, "seed": unc.seed,
-                   "keys": list(s["uncertainty"]), "contact": "hard",
+                   "keys": list(unc.keys), "contact": "hard",
                    "status": mx.STATUS[r["status"]], "steps": len(r["history"]),
                    "interrupted": r["interrupted"], "search_steps": r["search_steps"],
                    "candidates": [{"label": lab, "design": dz.Design(*d).as_dict(), "objective": float(v)}
@@ -467,6 +477,21 @@ def _robust(a) -> int:
           f"{e1['objective']['mean']:.5g}")  # fmt: skip
     print(f"wrote {out}/")
     return 0
+
+
+def _read_nominal(folder: Path, weight: float) -> dict:
+    """The nominal optimum of an earlier single-weight run in ``folder``."""
+    path = folder / "result.json"
+    if not path.is_file():
+        raise ConfigError(f"--nominal {folder}: no result.json there")
+    r = store.read_json(path)
+    if "design" not in r or "robust" in r:
+        raise ConfigError(f"--nominal {folder}: not a single-weight nominal run's result.json")
+    if not math.isclose(float(r["weight"]), weight, abs_tol=1e-12):
+        raise ConfigError(
+            f"--nominal {folder}: its weight is {r['weight']:g}, not --weight {weight:g}"
+        )
+    return r
 
 
 def _margin(ev, stat):

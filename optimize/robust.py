@@ -22,6 +22,7 @@ full run over a fresh sample.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -84,53 +85,90 @@ def aggregate(j, measure: Measure):
     return jnp.mean(j, axis=-1) if measure.kind == "mean" else cvar(j, measure.level)
 
 
+SECTIONS = ("env", "uuv", "sub", "tube", "gaskets", "launch")  # what a condition may change
+
+
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["sections", "factor"],
+                   meta_fields=[])  # fmt: skip
 @dataclasses.dataclass(frozen=True)
 class Conditions:
-    """M sampled conditions and how to apply them."""
+    """M launch conditions, applied once (derived keys and trim redone per condition):
+    the parameter sections of each (leading axis M) and the relative k_e change of each
+    gasket slot (M, N_max), which acts on whatever k_e a design sets (None: none)."""
 
-    signature: tuple  # uncertainty.signature: the keys and whether relative
-    rows: dict  # {key: (M,) or (M, N_max)}
-    derived: tuple  # derived keys computed again under a condition
-    retrim: bool
+    sections: dict
+    factor: object = None
 
     @property
     def size(self) -> int:
-        return len(next(iter(self.rows.values()))) if self.rows else 0
+        return int(np.shape(jax.tree_util.tree_leaves(self.sections)[0])[0])
 
 
-def conditions(cfg, unc: un.Uncertainty, max_count: int, samples: int, seed: int) -> Conditions:
-    """The conditions of ``unc`` for designs on ``cfg`` (the design sets Δl, so the
-    gasket spacing is not derived again)."""
-    for d in unc.distributions:
-        if d.path.key == "gaskets.stiffness" and not d.relative:
-            raise ConfigError(
-                "uncertainty.gaskets.stiffness: the optimiser sets k_e; give a relative "
-                'tolerance, e.g. "relative_normal:0:0.1"'
-            )
+@functools.partial(jax.jit, static_argnames=("sig", "derived", "retrim"))
+def _applied(base, rows, *, sig, derived, retrim):
+    q = jax.vmap(lambda r: un.apply_keys(base, sig, r, derived, retrim))(rows)
+    return {s: getattr(q, s) for s in SECTIONS}
+
+
+def _build(cfg, base, sig, rows: dict, factor, block: int | None = None) -> Conditions:
+    """Conditions from drawn or chosen ``rows`` {key: (M,)}, applied in blocks of
+    ``block`` rows (one compiled program for samples of any size); the design sets Δl,
+    so the gasket spacing is not derived again."""
     derived = tuple(k for k in DERIVED if cfg.get(*k.split(".")) is None and k != "gaskets.spacing")
-    rows = un.draw(unc, max_count, samples, seed)
-    return Conditions(un.signature(unc), rows, derived, cfg.needs_trim)
+    m = len(next(iter(rows.values()))) if rows else len(factor)
+    if not sig:  # nothing but the gasket tolerance changes: the base as it is
+        sections = {s: jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (m, *jnp.shape(a))),
+                                              getattr(base, s)) for s in SECTIONS}  # fmt: skip
+    else:
+        block = block or m
+        parts = []
+        for lo in range(0, m, block):
+            real = min(block, m - lo)
+            part = {k: np.concatenate([v[lo : lo + real], np.repeat(v[lo + real - 1 : lo + real],
+                                                                    block - real, 0)])
+                    for k, v in rows.items()}  # fmt: skip
+            out = _applied(base, part, sig=sig, derived=derived, retrim=cfg.needs_trim)
+            parts.append(jax.tree_util.tree_map(lambda a, r=real: a[:r], out))
+        sections = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts)
+    return Conditions(sections, None if factor is None else jnp.asarray(factor))
 
 
-def given(cfg, rows: dict) -> Conditions:
+def conditions(cfg, unc: un.Uncertainty, base, samples: int, seed: int,
+               block: int | None = None) -> Conditions:  # fmt: skip
+    """The M = ``samples`` conditions of ``unc`` drawn from ``seed``, on ``base``'s Params
+    (applied in blocks of ``block``, default all at once)."""
+    sig = []
+    for path, relative in un.signature(unc):
+        if path.key == "gaskets.stiffness":
+            if not relative:
+                raise ConfigError(
+                    "uncertainty.gaskets.stiffness: the optimiser sets k_e; give a relative "
+                    'tolerance, e.g. "relative_normal:0:0.1"'
+                )
+            continue
+        sig.append((path, relative))
+    rows = un.draw(unc, base.gaskets.max_count, samples, seed)
+    factor = rows.pop("gaskets.stiffness", None)
+    return _build(cfg, base, tuple(sig), rows, factor, block)
+
+
+def given(cfg, base, rows: dict, block: int | None = None) -> Conditions:
     """Conditions of chosen values {key: (M,) values} (a grid over the envelope)."""
-    paths = [KeyPath.parse(k) for k in rows]
-    return dataclasses.replace(
-        conditions(cfg, un.Uncertainty(()), 2, 1, 0),
-        signature=tuple((p, False) for p in paths),
-        rows={k: np.asarray(v, np.float64) for k, v in rows.items()},
-    )
+    sig = tuple((KeyPath.parse(k), False) for k in rows)
+    rows = {k: np.asarray(v, np.float64) for k, v in rows.items()}
+    return _build(cfg, base, sig, rows, None, block)
 
 
 def sample_terms(d: dz.Design, params, obj: ob.Objective, c: Conditions) -> ob.Terms:
     """Terms of design ``d`` under every condition of ``c`` (leading axis M; traceable)."""
-    p = dz.apply(params, d)
 
-    def one(row):
-        q = un.apply_keys(p, c.signature, row, c.derived, c.retrim)
+    def one(sections, factor):
+        q = dz.apply(params.replace(**sections), d)
+        if factor is not None:
+            q = q.replace(gaskets=q.gaskets.replace(stiffness=q.gaskets.stiffness * (1.0 + factor)))
         return ob.score(rollout(q, temperature=obj.temperature).metrics, d, q, obj)
 
-    return jax.vmap(one)({k: jnp.asarray(v) for k, v in c.rows.items()})
+    return jax.vmap(one)(c.sections, c.factor)
 
 
 def robust_value(d, params, obj, c: Conditions, measure: Measure):
@@ -144,15 +182,6 @@ def _hard_block(k, n, s, params, obj, c):
     return jax.vmap(lambda a, b, e: sample_terms(dz.Design(a, b, e), params, obj, c))(k, n, s)
 
 
-def _flatten_conditions(c: Conditions):
-    return (c.rows,), (c.signature, c.derived, c.retrim)
-
-
-def _unflatten_conditions(aux, children):
-    return Conditions(aux[0], children[0], aux[1], aux[2])
-
-
-jax.tree_util.register_pytree_node(Conditions, _flatten_conditions, _unflatten_conditions)
 jax.tree_util.register_static(Measure)
 
 
@@ -193,10 +222,13 @@ def chunks(c: Conditions, size: int):
     """``c`` in blocks of ``size`` conditions, the last padded with its own last row:
     yields (block, how many of its rows are real)."""
     for lo in range(0, c.size, size):
-        part = {k: v[lo : lo + size] for k, v in c.rows.items()}
-        real = len(next(iter(part.values())))
-        part = {k: np.concatenate([v, np.repeat(v[-1:], size - real, 0)]) for k, v in part.items()}
-        yield dataclasses.replace(c, rows=part), real
+        real = min(size, c.size - lo)
+
+        def part(a, lo=lo, real=real):
+            a = a[lo : lo + real]
+            return jnp.concatenate([a, jnp.repeat(a[-1:], size - real, 0)])
+
+        yield jax.tree_util.tree_map(part, c), real
 
 
 def full_run_block(setup: loop.Setup, pair, c: Conditions, size: int):

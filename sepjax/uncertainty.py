@@ -85,13 +85,13 @@ class Uncertainty:
         return tuple(str(d.path) for d in self.distributions)
 
 
-def _flatten(table: dict, prefix: str = "") -> dict:
+def flatten(table: dict, prefix: str = "") -> dict:
     """TOML's dotted keys nest (``uuv.speed = …`` is {"uuv": {"speed": …}}): flatten."""
     out = {}
     for k, v in table.items():
         name = f"{prefix}{k}"
         if isinstance(v, dict):
-            out.update(_flatten(v, name + "."))
+            out.update(flatten(v, name + "."))
         else:
             out[name] = v
     return out
@@ -105,7 +105,7 @@ def parse(table: dict) -> Uncertainty:
     """An ``Uncertainty`` from the [uncertainty] table; one-line ConfigError on bad input."""
     if not isinstance(table, dict):
         _bad("[uncertainty]", 'must be a table of section.key = "kind:a:b" entries')
-    flat = _flatten(table)
+    flat = flatten(table)
     settings = dict(SETTINGS)
     for name in SETTINGS:
         if name in flat:

@@ -6,6 +6,12 @@ import tempfile
 # program compiled once is not compiled again in another process.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="sepjax-xla-"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+# Two xdist workers share two cores: XLA:CPU's own thread pool in each would only
+# contend with the other worker (about 10 % less CPU time measured on the robust,
+# sensitivity and objective tests). The kernels and subprocesses inherit it.
+os.environ.setdefault(
+    "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+)
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
@@ -36,10 +42,23 @@ def short_params():
     return make_params(*SHORT)
 
 
+@pytest.fixture(scope="session")
+def w05(tmp_path_factory):
+    """``python -m optimize --weight 0.5 --steps 12`` on the short case, once per worker
+    (its tests share the xdist group "w05")."""
+    from optimize import cli
+
+    out = tmp_path_factory.mktemp("w05")
+    sets = [a for s in SHORT for a in ("--set", s)]
+    assert cli.main(["--weight", "0.5", "--steps", "12", "--out", str(out), "--force", *sets]) == 0
+    return out
+
+
 # Files whose tests take longest start first, so the two workers finish together
 # (longest-first packing); within a file the order is unchanged.
-HEAVY_FIRST = ("test_calibrate.py", "test_optimize.py", "test_notebooks.py", "test_objective.py",
-               "test_hydro.py", "test_batch.py", "test_added_mass.py")  # fmt: skip
+HEAVY_FIRST = ("test_calibrate.py", "test_optimize.py", "test_robust.py", "test_sensitivity.py",
+               "test_notebooks.py", "test_objective.py", "test_hydro.py", "test_batch.py",
+               "test_added_mass.py")  # fmt: skip
 
 
 def pytest_collection_modifyitems(config, items):

@@ -29,16 +29,9 @@ def run(*argv):
     return cli.main([*argv, *SETS])
 
 
-# The tests that share the w05 run (and the optimiser's compiled step on the
-# short case) go to one xdist worker, so each is built once.
+# The tests that share the w05 run (conftest; test_robust starts from it too) and
+# the optimiser's compiled step on the short case go to one xdist worker.
 W05 = pytest.mark.xdist_group("w05")
-
-
-@pytest.fixture(scope="module")
-def w05(tmp_path_factory):
-    out = tmp_path_factory.mktemp("w05")
-    assert run("--weight", "0.5", "--steps", "12", "--out", str(out), "--force") == 0
-    return out
 
 
 @W05

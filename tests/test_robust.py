@@ -55,7 +55,7 @@ def test_zero_width_conditions_give_the_nominal_j(case):
     speed = float(base.uuv.speed)
     # One key, as in the optimiser test below: the same compiled block serves both.
     u = un.parse({"uuv.speed": f"normal:{speed!r}:0"})
-    c = robust.conditions(cfg, u, base.gaskets.max_count, 8, 0)
+    c = robust.conditions(cfg, u, base, 8, 0)
     d = _design(base)
     values, status, _ = robust.hard_block(np.stack([d, d]), setup.hard,
                                           robust.scalar_objective(setup.obj_hard), c,
@@ -69,12 +69,12 @@ def test_sampled_j_equals_configs_built_one_by_one_and_cvar_is_their_worst_tenth
     """The batch outside the optimiser: each condition as its own config, trimmed there."""
     cfg, base, setup = case
     u = un.parse({"uuv.speed": "uniform:0.5:2.0"})
-    c = robust.conditions(cfg, u, base.gaskets.max_count, 8, 0)
+    c = robust.conditions(cfg, u, base, 8, 0)
     d = _design(base)
     obj = robust.scalar_objective(setup.obj_hard)
     _, _, t = robust.hard_block(np.stack([d, d]), setup.hard, obj, c, robust.Measure("mean"))
     own = []
-    for v in c.rows["uuv.speed"]:
+    for v in np.asarray(c.sections["uuv"].speed):
         p, _ = prepare(cfg.with_values(uuv={"speed": float(v)}, sim={"contact": "hard"}))
         own.append(float(ob.evaluate(dz.of_params(p), p, obj).objective))
     np.testing.assert_allclose(np.asarray(t.objective)[0], own, rtol=1e-9)
@@ -83,21 +83,23 @@ def test_sampled_j_equals_configs_built_one_by_one_and_cvar_is_their_worst_tenth
     assert float(robust.cvar(jnp.asarray(own), 0.75)) == pytest.approx(top[:2].mean(), rel=1e-12)
 
 
-def test_robust_design_beats_the_nominal_optimum_in_the_tail(tmp_path, capsys):
+def test_robust_design_beats_the_nominal_optimum_in_the_tail(tmp_path, w05):
     """Speed uniform in 0.5–2 m/s: the robust (CVaR 0.9) design's p90 J on a fresh
-    sample is no worse than the nominal optimum's."""
+    sample is no worse than the nominal optimum's (the w05 run's, ``--nominal``)."""
     from optimize.cli import main
 
     cfg = tmp_path / "case.toml"
     cfg.write_text('[uncertainty]\nseed = 0\nsamples = 8\n"uuv.speed" = "uniform:0.5:2.0"\n')
     out = tmp_path / "r"
     args = [str(cfg), *sum((["--set", s] for s in SHORT), []), "--weight", "0.5",
-            "--robust", "cvar:0.9", "--steps", "2", "--robust-steps", "2", "--screen", "0",
-            "--fresh-samples", "64", "--out", str(out)]  # fmt: skip
+            "--robust", "cvar:0.9", "--nominal", str(w05), "--robust-steps", "3",
+            "--fresh-samples", "32", "--out", str(out)]  # fmt: skip
     assert main(args) == 0
     r = json.loads((out / "result.json").read_text())
+    nominal = json.loads((w05 / "result.json").read_text())
+    assert r["nominal_optimum"]["design"] == nominal["design"]
     ev = r["evaluation"]
-    assert ev["samples"] == 64 and ev["contact"] == "hard"
+    assert ev["samples"] == 32 and ev["contact"] == "hard"
     robust_p90 = ev["robust_design"]["objective"]["p90"]
     nominal_p90 = ev["nominal_optimum"]["objective"]["p90"]
     print(f"p90 J on the fresh sample: robust {robust_p90:.5f}, nominal optimum "
@@ -121,3 +123,7 @@ def test_robust_flags_are_checked(tmp_path, capsys):
     assert "only with --robust" in capsys.readouterr().err
     assert main(["--pareto", "3", "--robust", "mean"]) == 2
     assert "cannot be combined with --pareto" in capsys.readouterr().err
+    cfg = tmp_path / "case.toml"
+    cfg.write_text('[uncertainty]\n"uuv.speed" = "uniform:0.5:2.0"\n')
+    assert main([str(cfg), "--weight", "0.5", "--robust", "mean", "--nominal", str(tmp_path)]) == 2
+    assert "no result.json there" in capsys.readouterr().err
