@@ -108,9 +108,21 @@ def _sample(carry: Carry, params):
 
 def _start(params, y0) -> Carry:
     carry = Carry(jnp.zeros((), jnp.int64), y0, jnp.zeros((), bool), mx.init(params, y0))
-    # strongly typed leaves, as a scan step returns them, so a carry that crosses
-    # a jit boundary (``simulate``'s segments) keeps one abstract type
-    return jax.tree_util.tree_map(lambda a: jnp.asarray(a, dtype=jnp.result_type(a)), carry)
+    # Strongly typed leaves, as a scan step returns them, so a carry that crosses
+    # a jit boundary (``simulate``'s segments) keeps one abstract type. Every float
+    # leaf also gets 0 × (the sum of every parameter): whatever parameter forward
+    # mode differentiates, each leaf's tangent is then nonzero from the start, so
+    # the scans' JVP finds its fixed point of nonzero tangents in one trace of the
+    # body instead of one per dependency hop through the carry.
+    floats = [a for a in jax.tree_util.tree_leaves(params)
+              if jnp.issubdtype(jnp.result_type(a), jnp.floating)]  # fmt: skip
+    zero = 0.0 * sum(jnp.sum(a) for a in floats)
+
+    def typed(a):
+        a = jnp.asarray(a, dtype=jnp.result_type(a))
+        return a + zero.astype(a.dtype) if jnp.issubdtype(a.dtype, jnp.floating) else a
+
+    return jax.tree_util.tree_map(typed, carry)
 
 
 def _advance(carry: Carry, params, temperature, n_chunks: int):
