@@ -185,14 +185,19 @@ def _hard_block(k, n, s, params, obj, c):
 jax.tree_util.register_static(Measure)
 
 
+def judged(objective, status, measure: Measure):
+    """(robust objective (C,), status (C,)) of J (C, M) and statuses (C, M): a design is OK
+    only when every condition separates, else it carries its worst status."""
+    status = np.asarray(status)
+    worst = np.where(np.all(status == mx.OK, axis=1), mx.OK, np.max(status, axis=1))
+    return np.asarray(aggregate(jnp.asarray(objective), measure)), worst
+
+
 def hard_block(designs, params, obj, c: Conditions, measure: Measure):
-    """(robust objective (C,), status (C,): OK only when every condition separates,
-    Terms (C, M)) of the designs (C, 3) in hard mode."""
+    """(robust objective (C,), status (C,), Terms (C, M)) of the designs (C, 3) in hard mode."""
     designs = np.asarray(designs, np.float64)
     t = _hard_block(*(jnp.asarray(designs[:, i]) for i in range(3)), params, obj, c)
-    st = mx.status(t.metrics)
-    worst = np.where(np.all(st == mx.OK, axis=1), mx.OK, np.max(st, axis=1))
-    return np.asarray(aggregate(t.objective, measure)), worst, t
+    return (*judged(t.objective, mx.status(t.metrics), measure), t)
 
 
 @jax.jit
@@ -238,7 +243,8 @@ def full_run_block(setup: loop.Setup, pair, c: Conditions, size: int):
     obj = scalar_objective(setup.obj_hard)
     parts = []
     for block, real in chunks(c, size):
-        _, _, t = hard_block(pair, setup.hard, obj, block, Measure("mean"))
+        pair = np.asarray(pair, np.float64)
+        t = _hard_block(*(jnp.asarray(pair[:, i]) for i in range(3)), setup.hard, obj, block)
         parts.append(jax.tree_util.tree_map(lambda a, r=real: np.asarray(a)[:, :r], t))
     return jax.tree_util.tree_map(lambda *a: np.concatenate(a, axis=1), *parts)
 
@@ -291,9 +297,7 @@ def optimise(setup: loop.Setup, nominal, c: Conditions, measure: Measure, *, ste
     pairs = np.concatenate([cand, cand[-1:]])
     t = [full_run_block(setup, pairs[i : i + 2], c, c.size) for i in range(0, 6, 2)]
     j = np.concatenate([np.asarray(x.objective) for x in t])[:5]
-    st = np.concatenate([mx.status(x.metrics) for x in t])[:5]
-    values = np.asarray(aggregate(jnp.asarray(j), measure))
-    status = np.where(np.all(st == mx.OK, axis=1), mx.OK, np.max(st, axis=1))
+    values, status = judged(j, np.concatenate([mx.status(x.metrics) for x in t])[:5], measure)
     pick = int(loop.choose(values[None], status[None])[0])
     return {"design": cand[pick], "objective": float(values[pick]), "status": int(status[pick]),
             "candidates": cand, "candidate_objectives": values, "history": history,
@@ -314,7 +318,7 @@ def evaluate(setup: loop.Setup, pair, c: Conditions, measure: Measure, size: int
     load [N], the measure's value and the share of conditions that separate cleanly."""
     t = full_run_block(setup, np.asarray(pair, np.float64), c, size)
     st = mx.status(t.metrics)
-    values = np.asarray(aggregate(jnp.asarray(t.objective), measure))
+    values, _ = judged(t.objective, st, measure)
     out = []
     for i in range(2):
         out.append({
