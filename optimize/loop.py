@@ -296,14 +296,22 @@ def candidates(state: State, setup: Setup):
     b = setup.bounds
     best = designs_of(state.best_z, state.count, b)
     last = designs_of(state.z, state.count, b)
-    up, down = best.copy(), best.copy()
-    up[:, 1] = np.minimum(best[:, 1] + 1, b.count_max)
-    down[:, 1] = np.maximum(best[:, 1] - 1, b.count_min)
-    for d in (up, down):
-        d[:, 2] = np.minimum(d[:, 2], b.spacing_max(d[:, 1]))
+    up, down = neighbour_counts(best, b)
     c = np.stack([best, last, np.asarray(state.start), up, down], axis=1)  # (K, 5, 3)
     assert c.shape[1] == N_CANDIDATES
     return pick_best(setup, c)
+
+
+def neighbour_counts(designs, b: dz.Bounds):
+    """The designs (K, 3) with n + 1 and with n − 1 (clipped to the bounds), same k_e,
+    Δl clipped to fit the new count."""
+    designs = np.atleast_2d(np.asarray(designs, np.float64))
+    up, down = designs.copy(), designs.copy()
+    up[:, 1] = np.minimum(designs[:, 1] + 1, b.count_max)
+    down[:, 1] = np.maximum(designs[:, 1] - 1, b.count_min)
+    for d in (up, down):
+        d[:, 2] = np.minimum(d[:, 2], b.spacing_max(d[:, 1]))
+    return up, down
 
 
 def pick_best(setup: Setup, c):

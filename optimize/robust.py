@@ -37,7 +37,6 @@ from sepjax import uncertainty as un
 from sepjax.config import ConfigError
 from sepjax.integrate import rollout
 from sepjax.keypath import KeyPath
-from sepjax.params import DERIVED
 
 FRESH_SAMPLES = 256  # conditions of the final, fresh evaluation (at least)
 FRESH_SEED_OFFSET = 1_000_003  # the fresh sample's seed: the config's seed plus this
@@ -114,7 +113,7 @@ def _build(cfg, base, sig, rows: dict, factor, block: int | None = None) -> Cond
     """Conditions from drawn or chosen ``rows`` {key: (M,)}, applied in blocks of
     ``block`` rows (one compiled program for samples of any size); the design sets Δl,
     so the gasket spacing is not derived again."""
-    derived = tuple(k for k in DERIVED if cfg.get(*k.split(".")) is None and k != "gaskets.spacing")
+    derived = tuple(k for k in cfg.derived_keys if k != "gaskets.spacing")
     m = len(next(iter(rows.values()))) if rows else len(factor)
     if not sig:  # nothing but the gasket tolerance changes: the base as it is
         sections = {s: jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (m, *jnp.shape(a))),
@@ -288,11 +287,8 @@ def optimise(setup: loop.Setup, nominal, c: Conditions, measure: Measure, *, ste
         interrupted = True
     best = loop.designs_of(best_z[None], count[None], b)[0]
     last = loop.designs_of(z[None], count[None], b)[0]
-    up, down = best.copy(), best.copy()
-    up[1], down[1] = min(best[1] + 1, b.count_max), max(best[1] - 1, b.count_min)
-    for d in (up, down):
-        d[2] = min(d[2], float(b.spacing_max(d[1])))
-    cand = np.stack([np.asarray(nominal, np.float64), best, last, up, down])
+    up, down = loop.neighbour_counts(best, b)
+    cand = np.stack([np.asarray(nominal, np.float64), best, last, up[0], down[0]])
     # Scored on the full run in pairs: the program of ``search_length`` and ``evaluate``.
     pairs = np.concatenate([cand, cand[-1:]])
     t = [full_run_block(setup, pairs[i : i + 2], c, c.size) for i in range(0, 6, 2)]

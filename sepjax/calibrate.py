@@ -316,7 +316,7 @@ def case_params(cfg: Config, spec: Spec, *, search: bool, contact: str):
             p, _ = prepare(c)
         except ConfigError as e:
             raise ConfigError(f"case {i + 1} ({case}): {e}") from None
-        d = tuple(k for k in DERIVED if c.get(*k.split(".")) is None)
+        d = c.derived_keys
         if derived is not None and d != derived:
             raise ConfigError(f"case {i + 1} ({case}): sets a derived key ({set(derived) ^ set(d)}) "
                               "that the other cases derive; give it in every case or in none")  # fmt: skip

@@ -17,7 +17,7 @@ import numpy as np
 
 from sepjax import __version__
 from sepjax.keys import BOOL, INT, LIST, NUM, PATH, STR, TRIM, Key, declared, must
-from sepjax.params import SECTIONS, UUV, Env, Gaskets, Launch, Params, Sim, Sub, Tube
+from sepjax.params import DERIVED, SECTIONS, UUV, Env, Gaskets, Launch, Params, Sim, Sub, Tube
 
 
 def _config_keys(cls) -> dict[str, Key]:
@@ -162,6 +162,11 @@ class Config:
 
     def get(self, section, key, default=None):
         return self.values.get(section, {}).get(key, default)
+
+    @property
+    def derived_keys(self) -> tuple[str, ...]:
+        """The derived keys (params.DERIVED) this config leaves to be derived, in order."""
+        return tuple(k for k in DERIVED if self.get(*k.split(".")) is None)
 
     @property
     def needs_trim(self) -> bool:

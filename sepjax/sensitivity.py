@@ -85,7 +85,7 @@ def smooth_case(cfg: Config):
     """The config's trimmed Params in smooth contact with exact 0/1 slots, and
     the derived keys it computes."""
     params, _ = prepare(cfg.with_values(sim={"contact": "smooth"}))
-    derived = tuple(k for k in DERIVED if cfg.get(*k.split(".")) is None)
+    derived = cfg.derived_keys
     return params, derived
 
 

@@ -54,10 +54,6 @@ class Distribution:
     def relative(self) -> bool:
         return self.kind.startswith("relative_")
 
-    @property
-    def width(self) -> float:
-        return (self.b - self.a) if self.kind.endswith("uniform") else self.b
-
     def draw(self, rng: np.random.Generator, shape) -> np.ndarray:
         """Values (or relative changes) of ``shape``; normals redrawn into [low, high]."""
         if self.kind.endswith("uniform"):
