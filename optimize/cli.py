@@ -29,10 +29,11 @@ import numpy as np
 from optimize import design as dz
 from optimize import loop, robust, store
 from optimize import objective as ob
+from sepjax import batch, distributed
 from sepjax import metrics as mx
 from sepjax import uncertainty as un
 from sepjax.case import prepare
-from sepjax.cli import EXIT_USAGE, FORCE_HELP, out_dir, setup_process
+from sepjax.cli import EXIT_USAGE, FORCE_HELP, distributed_args, join, lost, out_dir, setup_process
 from sepjax.config import Config, ConfigError, as_run
 from sepjax.files import write_json, write_text
 from sepjax.keys import must
@@ -84,7 +85,14 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--fresh-samples", type=int, default=robust.FRESH_SAMPLES, metavar="M",
                     help="with --robust: conditions of the final hard-mode evaluation "
                     f"(default {robust.FRESH_SAMPLES})")  # fmt: skip
+    distributed_args(ap, "the run")
     return ap
+
+
+def _say(write: bool, line: str) -> None:
+    """A progress line on stderr, from the process that writes (all but one are quiet)."""
+    if write:
+        print(line, file=sys.stderr)
 
 
 def _bad(name, value, allowed):
@@ -180,8 +188,9 @@ def _settings(a, weights, refs, steps) -> dict:
             "refs": [float(r) for r in refs], "optimizer": "adam (optax.scale_by_adam), cosine-decayed step size"}  # fmt: skip
 
 
-def _start(a):
-    """(out, settings, setup, state) for a new run or a resumed one."""
+def _start(a, write: bool):
+    """(out, settings, setup, state) for a new run or a resumed one; only a
+    process that ``write``s touches the folder."""
     if a.resume is not None:
         out = a.resume
         if not (out / "run.json").is_file() or not (out / "checkpoint.npz").is_file():
@@ -193,32 +202,33 @@ def _start(a):
         setup, _ = loop.prepare(base, s["weights"], refs=s["refs"])
         pw = s["weights"] if s["pareto"] else None
         state = store.load_checkpoint(out, loop.initial_state(setup), pareto_weights=pw)
+        batch.sync("read the checkpoint")  # before process 0 writes the next one
         if a.steps is not None:
             s["steps_total"] = a.steps
         return out, s, setup, state
     cfg = Config.load(a.config, a.overrides)
     base, _ = prepare(cfg)
-    out = out_dir(a.out, a.force)
+    out = out_dir(a.out, a.force) if write else a.out
     weights = np.linspace(0, 1, a.pareto) if a.pareto is not None else [a.weight]
     steps = a.steps or loop.STEPS
     setup, refs = loop.prepare(base, weights, temperature=a.temperature)
-    out.mkdir(parents=True, exist_ok=True)
     s = _settings(a, weights, refs, steps)
-    store.write_toml(out / "config.toml", as_run(base))
-    write_json(out / "run.json", s)
+    if write:
+        out.mkdir(parents=True, exist_ok=True)
+        store.write_toml(out / "config.toml", as_run(base))
+        write_json(out / "run.json", s)
     start = None
     if a.screen > 0:
         t0 = time.perf_counter()
         start, j = loop.screen(setup, a.screen)
-        print(f"optimize: screened {len(loop.screen_designs(setup.bounds, a.screen)) + 1} "
-              "hard-mode designs in "
-              f"{time.perf_counter() - t0:.1f} s; best hard-mode J "
-              + ", ".join(f"{v:.4g}" for v in j), file=sys.stderr)  # fmt: skip
+        _say(write, f"optimize: screened {len(loop.screen_designs(setup.bounds, a.screen)) + 1} "
+             f"hard-mode designs in {time.perf_counter() - t0:.1f} s; best hard-mode J "
+             + ", ".join(f"{v:.4g}" for v in j))  # fmt: skip
     return out, s, setup, loop.initial_state(setup, start)
 
 
-def _optimize(a) -> int:
-    out, s, setup, state = _start(a)
+def _optimize(a, write: bool = True) -> int:
+    out, s, setup, state = _start(a, write)
     total = s.get("steps_total", s["steps"])
     pw = s["weights"] if s["pareto"] else None
     from tqdm.auto import tqdm
@@ -232,7 +242,8 @@ def _optimize(a) -> int:
         while state.step < total:
             state = loop.advance(state, setup, s["lr"], s["steps"])
             if bar is None:  # the first step compiled: the bar's clock starts after it
-                bar = tqdm(total=total, initial=state.step, unit="step", desc="optimize")
+                bar = tqdm(total=total, initial=state.step, unit="step", desc="optimize",
+                           disable=not write)  # fmt: skip
             else:
                 bar.update(1)
             # smooth J, and its smooth maxima in physical units, for every weight
@@ -240,7 +251,7 @@ def _optimize(a) -> int:
             bar.set_postfix_str(" | ".join(
                 f"{labels[i]}J={r[2]:.4f} pitch={r[3] * p0[i]:.3f}° load={r[4] * f0[i]:.2f} kN"
                 for i, r in enumerate(state.history[-k:])))  # fmt: skip
-            if state.step % s["checkpoint_every"] == 0:
+            if write and state.step % s["checkpoint_every"] == 0:
                 store.save_checkpoint(out, state, pareto_weights=pw)
     except KeyboardInterrupt:
         interrupted = True
@@ -248,8 +259,9 @@ def _optimize(a) -> int:
     finally:
         if bar is not None:
             bar.close()
-    store.save_checkpoint(out, state, pareto_weights=pw)
-    _finish(out, s, setup, state, interrupted, plots=not a.no_plots)
+    if write:
+        store.save_checkpoint(out, state, pareto_weights=pw)
+    _finish(out, s, setup, state, interrupted, plots=not a.no_plots, write=write)
     return 130 if interrupted else 0
 
 
@@ -288,8 +300,13 @@ def _conclude(s, setup, state, interrupted):
     return results, tried
 
 
-def _finish(out, s, setup, state, interrupted, *, plots=True):
+def _finish(out, s, setup, state, interrupted, *, plots=True, write=True):
     results, tried = _conclude(s, setup, state, interrupted)
+    # batches (collectives under jax.distributed): every process takes part
+    cases = paper_cases(setup) if s["pareto"] and plots else None
+    if not write:
+        print(f"process {jax.process_index()}: evaluated its share; process 0 writes {out}/")
+        return
     results = _keep_better_on_disk(out, results)
     if not s["pareto"]:
         r = results[0]
@@ -301,7 +318,7 @@ def _finish(out, s, setup, state, interrupted, *, plots=True):
               f"Δl = {d['spacing']:.6g} m; hard-mode J = {r['objective']:.5g} "
               f"(the config's own design scores 1)")  # fmt: skip
     else:
-        _write_pareto(out, results, setup, plots)
+        _write_pareto(out, results, cases)
     for r in results:
         if not r["metrics"]["valid"]:
             print(f"optimize: warning: weight {r['weight']:g}: no candidate design separates "
@@ -346,7 +363,7 @@ def _keep_better_on_disk(out, results):
     return kept
 
 
-def _write_pareto(out, results, setup, plots):
+def _write_pareto(out, results, cases):
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     cols = ["weight", "objective", "pitch_term", "load_term", "stiffness", "count", "spacing",
@@ -359,11 +376,10 @@ def _write_pareto(out, results, setup, plots):
                    + [m["status"]])  # fmt: skip
     write_text(out / "pareto.csv", buf.getvalue())
     write_json(out / "result.json", {"front": results})
-    if plots:
+    if cases is not None:
         from optimize import plots as pl
 
-        pl.pareto_plot(out, [r["metrics"] | {"weight": r["weight"]} for r in results],
-                       paper_cases(setup))  # fmt: skip
+        pl.pareto_plot(out, [r["metrics"] | {"weight": r["weight"]} for r in results], cases)
 
 
 def paper_cases(setup) -> list[dict]:
@@ -386,7 +402,7 @@ def paper_cases(setup) -> list[dict]:
     return rows
 
 
-def _robust(a) -> int:
+def _robust(a, write: bool = True) -> int:
     """The nominal optimum, then its robust refinement, both scored on a fresh sample."""
     measure = robust.parse_measure(a.robust)
     cfg = Config.load(a.config, a.overrides)
@@ -400,10 +416,9 @@ def _robust(a) -> int:
     fresh = robust.conditions(cfg, unc, base, a.fresh_samples,
                               unc.seed + robust.FRESH_SEED_OFFSET, block=m)  # fmt: skip
     known = _read_nominal(a.nominal, a.weight) if a.nominal is not None else None
-    out = out_dir(a.out, a.force)
+    out = out_dir(a.out, a.force) if write else a.out
     steps, rsteps = a.steps or loop.STEPS, a.robust_steps or robust.STEPS
     setup, refs = loop.prepare(base, [a.weight], temperature=a.temperature)
-    out.mkdir(parents=True, exist_ok=True)
     s = _settings(a, [a.weight], refs, steps) | {
         "robust": str(measure),
         "samples": m,
@@ -413,8 +428,10 @@ def _robust(a) -> int:
     }
     tree = as_run(base)
     tree["uncertainty"] = cfg.values["uncertainty"]
-    store.write_toml(out / "config.toml", tree)
-    write_json(out / "run.json", s)
+    if write:
+        out.mkdir(parents=True, exist_ok=True)
+        store.write_toml(out / "config.toml", tree)
+        write_json(out / "run.json", s)
     t0 = time.perf_counter()
     if known is not None:
         nominal = known
@@ -426,19 +443,21 @@ def _robust(a) -> int:
         nominal = _conclude(s, setup, state, False)[0][0]
     nd = nominal["design"]
     nd = np.array([nd["stiffness"], float(nd["count"]), nd["spacing"]])
-    print(f"optimize: nominal optimum k_e = {nd[0]:.6g} N/m, n = {int(nd[1])}, Δl = {nd[2]:.6g} m, "
-          f"hard-mode J = {nominal['objective']:.5g} ({time.perf_counter() - t0:.0f} s); "
-          f"now {rsteps} steps on the {measure} of J over {m} conditions", file=sys.stderr)  # fmt: skip
+    _say(write, f"optimize: nominal optimum k_e = {nd[0]:.6g} N/m, n = {int(nd[1])}, "
+         f"Δl = {nd[2]:.6g} m, hard-mode J = {nominal['objective']:.5g} "
+         f"({time.perf_counter() - t0:.0f} s); now {rsteps} steps on the {measure} of J over "
+         f"{m} conditions")  # fmt: skip
 
     def progress(i, v):
-        print(f"optimize: robust step {i}/{rsteps}: smooth {measure} of J = {v:.5g}",
-              file=sys.stderr)  # fmt: skip
+        _say(write, f"optimize: robust step {i}/{rsteps}: smooth {measure} of J = {v:.5g}")
 
     r = robust.optimise(setup, nd, c, measure, steps=rsteps, lr=a.lr, progress=progress)
-    print(f"optimize: scoring both designs in hard mode on {fresh.size} fresh conditions",
-          file=sys.stderr)  # fmt: skip
+    _say(write, f"optimize: scoring both designs in hard mode on {fresh.size} fresh conditions")
     ev = robust.evaluate(setup, np.stack([r["design"], nd]), fresh, measure, m)
     winner = loop.verify(setup, r["design"][None])
+    if not write:
+        print(f"process {jax.process_index()}: evaluated its share; process 0 writes {out}/")
+        return 0
     k, n, sp = (float(v) for v in r["design"])
     params = dz.apply(setup.hard, dz.Design(k, n, sp))
     labels = ("nominal optimum", "Adam's best", "Adam's last", "n + 1", "n - 1")
@@ -507,10 +526,19 @@ def main(argv=None) -> int:
         if a.evaluate:
             if a.weight is None:
                 raise ConfigError("--weight: required with --evaluate (a number in [0, 1])")
+            if a.coordinator is not None or a.distributed:
+                raise ConfigError(
+                    "--evaluate: runs in one process (no --coordinator, --distributed)"
+                )
             return _evaluate(a)
-        if a.robust is not None:
-            return _robust(a)
-        return _optimize(a)
+        write = not join(a, "optimize") or distributed.writes()
+        try:
+            return _robust(a, write) if a.robust is not None else _optimize(a, write)
+        except batch.ProcessGroupLost as e:
+            folder = a.resume or a.out
+            then = ("run it again (a robust run keeps no checkpoint)" if a.robust else
+                    f"continue from its last checkpoint with python -m optimize --resume {folder}")  # fmt: skip
+            lost(f"optimize: error: lost the process group ({e}); {then}")
     except ConfigError as e:
         print(f"optimize: error: {e}", file=sys.stderr)
         return EXIT_USAGE

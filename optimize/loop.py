@@ -24,6 +24,7 @@ import optax
 
 from optimize import design as dz
 from optimize import objective as ob
+from sepjax import batch
 from sepjax import metrics as mx
 
 HISTORY_COLUMNS = ("step", "objective", "pitch_term", "load_term", "stiffness", "count", "spacing")
@@ -130,11 +131,12 @@ _step_one = jax.jit(_one)
 
 def step(z, count, state, lr, params, obj, bounds):
     """(z (K, 2), count (K,), Adam state, lr, params, obj (K,), bounds) → (z', state',
-    Terms at z), every weight in one program. K = 1 runs the unbatched program: on
-    the default case it compiles in 8.8 s, the same step vmapped over one weight
-    in 12.6 s."""
+    Terms at z), every weight in one program, the weights split over the devices
+    (``sepjax.batch.spread``). K = 1 runs the unbatched program: on the default case
+    it compiles in 8.8 s, the same step vmapped over one weight in 12.6 s."""
     if np.shape(z)[0] > 1:
-        return _step_many(z, count, state, lr, params, obj, bounds)
+        return batch.spread(_step_many, (z, count, state, lr, params, obj, bounds),
+                            (True, True, True, False, False, True, False))  # fmt: skip
     first = functools.partial(jax.tree_util.tree_map, lambda a: a[0])
     out = _step_one(*first((z, count, state)), lr, params, first(obj), bounds)
     return jax.tree_util.tree_map(lambda a: a[None], out)
@@ -261,13 +263,19 @@ def advance(state: State, setup: Setup, lr: float, steps: int) -> State:
 
 
 @jax.jit
+def _hard_terms(k, n, s, params, obj):
+    return jax.vmap(lambda a, b, c, o: ob.terms(dz.Design(a, b, c), params, o))(k, n, s, obj)
+
+
 def hard_terms(k, n, s, params, obj):
-    """Hard-mode Terms of a (K, C) block of designs; obj batched over K."""
-
-    def row(k, n, s, obj):
-        return jax.vmap(lambda a, b, c: ob.terms(dz.Design(a, b, c), params, obj))(k, n, s)
-
-    return jax.vmap(row)(k, n, s, obj)
+    """Hard-mode Terms (numpy, (K, C) leading axes) of a (K, C) block of designs; obj
+    batched over K. The K·C designs run as one vmapped batch split over the devices
+    (``sepjax.batch.spread``)."""
+    shape = np.shape(k)
+    flat = [np.asarray(a, np.float64).reshape(-1) for a in (k, n, s)]
+    per_design = jax.tree_util.tree_map(lambda v: np.repeat(np.asarray(v), shape[1]), obj)
+    t = batch.spread(_hard_terms, (*flat, params, per_design), (True, True, True, False, True))
+    return jax.tree_util.tree_map(lambda a: np.asarray(a).reshape(*shape, *np.shape(a)[1:]), t)
 
 
 def choose(objective, status):

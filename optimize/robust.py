@@ -32,6 +32,7 @@ import numpy as np
 from optimize import design as dz
 from optimize import loop
 from optimize import objective as ob
+from sepjax import batch
 from sepjax import metrics as mx
 from sepjax import uncertainty as un
 from sepjax.config import ConfigError
@@ -195,7 +196,9 @@ def judged(objective, status, measure: Measure):
 def hard_block(designs, params, obj, c: Conditions, measure: Measure):
     """(robust objective (C,), status (C,), Terms (C, M)) of the designs (C, 3) in hard mode."""
     designs = np.asarray(designs, np.float64)
-    t = _hard_block(*(jnp.asarray(designs[:, i]) for i in range(3)), params, obj, c)
+    t = batch.spread(
+        _hard_block, (*designs.T, params, obj, c), (True, True, True, False, False, False)
+    )
     return (*judged(t.objective, mx.status(t.metrics), measure), t)
 
 
@@ -243,7 +246,8 @@ def full_run_block(setup: loop.Setup, pair, c: Conditions, size: int):
     parts = []
     for block, real in chunks(c, size):
         pair = np.asarray(pair, np.float64)
-        t = _hard_block(*(jnp.asarray(pair[:, i]) for i in range(3)), setup.hard, obj, block)
+        t = batch.spread(_hard_block, (*pair.T, setup.hard, obj, block),
+                         (False, False, False, False, False, True), out_axis=1)  # fmt: skip
         parts.append(jax.tree_util.tree_map(lambda a, r=real: np.asarray(a)[:, :r], t))
     return jax.tree_util.tree_map(lambda *a: np.concatenate(a, axis=1), *parts)
 
@@ -275,7 +279,9 @@ def optimise(setup: loop.Setup, nominal, c: Conditions, measure: Measure, *, ste
     try:
         for i in range(steps):
             rate = loop.learning_rate(i, lr, steps)
-            z_new, state, v, _ = _robust_step(z, count, state, rate, smooth, obj_s, b, c, measure)
+            z_new, state, v, _ = batch.spread(
+                _robust_step, (z, count, state, rate, smooth, obj_s, b, c, measure),
+                (False,) * 7 + (True, False), out_axis=None)  # fmt: skip
             v = float(v)
             history.append((i, v, *np.asarray(loop.designs_of(z[None], count[None], b))[0]))
             if np.isfinite(v) and v < best_v:

@@ -15,16 +15,20 @@ Across processes and hosts the same code runs under
 spans every process's devices, every process passes the same batch, and each
 chunk's metrics are gathered back into every process. A collective that fails
 (another process died or cannot be reached) raises ``ProcessGroupLost``.
+``spread`` does the same for any jitted batch (the optimiser's screen, Pareto
+steps and sampled conditions).
 """
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from sepjax import metrics as mx
@@ -172,17 +176,82 @@ def _call(fn, part, tau, sharding):
     arrays of the whole chunk, in every process."""
     if jax.process_count() == 1:
         return fn(jax.device_put(part, sharding), tau)
-    from jax.experimental import multihost_utils
+    return _gather(lambda: fn(_place(part, sharding), tau))
 
-    # Every process holds the whole chunk and hands JAX the shards its own
-    # devices take; the gather is the one collective of a chunk.
-    part = jax.tree_util.tree_map(
-        lambda a: jax.make_array_from_callback(a.shape, sharding, lambda i, a=a: a[i]), part
-    )
+
+def _place(tree, sharding):
+    """Every leaf of ``tree`` as one global array on ``sharding``. Under
+    jax.distributed every process holds the whole value and hands JAX the
+    shards its own devices take."""
+    if jax.process_count() == 1:
+        return jax.device_put(tree, sharding)
+
+    def one(a):
+        a = np.asarray(a)
+        return jax.make_array_from_callback(a.shape, sharding, lambda i: a[i])
+
+    return jax.tree_util.tree_map(one, tree)
+
+
+@contextlib.contextmanager
+def _collective():
+    """A failed exchange between processes as ProcessGroupLost."""
     try:
-        return multihost_utils.process_allgather(fn(part, tau), tiled=True)
+        yield
     except (ValueError, RuntimeError) as e:  # how the runtime reports a lost peer (gloo)
         raise ProcessGroupLost(str(e).strip().splitlines()[0]) from None
+
+
+def _gather(call):
+    """The global arrays ``call()`` returns, as host numpy arrays in every
+    process; the gather is the one collective of a call."""
+    if jax.process_count() == 1:
+        return jax.tree_util.tree_map(np.asarray, call())
+    with _collective():
+        return multihost_utils.process_allgather(call(), tiled=True)
+
+
+def sync(name: str) -> None:
+    """Wait until every process reaches ``sync(name)`` (nothing in one process)."""
+    if jax.process_count() > 1:
+        with _collective():
+            multihost_utils.sync_global_devices(name)
+
+
+def spread(fn, args: tuple, batched: Sequence[bool], *, out_axis: int | None = 0, devices=None):
+    """``fn(*args)`` with each argument flagged in ``batched`` split along its
+    leading axis over the devices of ``mesh(devices)`` (under jax.distributed,
+    every process's) and the others replicated; ``fn`` is jitted and vmapped
+    over that axis (or reduces over it).
+
+    Every process passes the same arguments and gets every output back as host
+    arrays. The batched arguments are padded with their last row to a multiple
+    of the device count, and every output leaf is cut back along ``out_axis``.
+    With ``out_axis=None`` (outputs that reduce over the batch, where a padded
+    row would count) a batch that does not divide runs whole on every device.
+    On one device this is ``fn(*args)``.
+    """
+    m = mesh(devices)
+    n_dev = m.devices.size
+    if n_dev == 1 and jax.process_count() == 1:
+        return fn(*args)
+    sizes = {size(a) for a, b in zip(args, batched) if b}
+    if len(sizes) != 1:
+        raise ValueError(f"spread: the batched arguments need one leading size, not {sizes}")
+    (b,) = sizes
+    pad = -b % n_dev
+    split = pad == 0 or out_axis is not None
+    if pad and split:
+        rows = np.minimum(np.arange(b + pad), b - 1)
+        args = tuple(jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], a) if f else a
+                     for a, f in zip(args, batched))  # fmt: skip
+    whole = NamedSharding(m, PartitionSpec())
+    parts = NamedSharding(m, PartitionSpec("batch")) if split else whole
+    placed = tuple(_place(a, parts if f else whole) for a, f in zip(args, batched))
+    out = _gather(lambda: fn(*placed))
+    if pad and split:
+        out = jax.tree_util.tree_map(lambda x: np.take(x, np.arange(b), axis=out_axis), out)
+    return out
 
 
 def concatenate(parts: Sequence[BatchResult]) -> BatchResult:

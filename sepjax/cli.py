@@ -69,19 +69,19 @@ def _common(p: argparse.ArgumentParser):
                    metavar="SECTION.KEY=VALUE", help="override one config key (repeatable)")  # fmt: skip
 
 
-def _distributed_args(p: argparse.ArgumentParser):
+def distributed_args(p: argparse.ArgumentParser, what: str = "the sweep"):
     g = p.add_argument_group("across processes and hosts (README, 'Across processes and hosts')")
     g.add_argument("--coordinator", metavar="HOST:PORT",
                    help="process 0's address; every process runs the same command")  # fmt: skip
-    g.add_argument("--num-processes", type=int, metavar="N", help="processes in the sweep")
+    g.add_argument("--num-processes", type=int, metavar="N", help=f"processes in {what}")
     g.add_argument("--process-id", type=int, metavar="I", help="this process, 0 .. N-1")
     g.add_argument("--distributed", action="store_true",
                    help="join with the address, count and id read from the cluster's "
                    "environment (SLURM, Open MPI, …)")  # fmt: skip
 
 
-def _join(args) -> bool:
-    """Join the process group the flags name; False when none is named."""
+def join(args, prog: str = "sepjax") -> bool:
+    """Join the process group ``distributed_args`` named; False when none is."""
     named = (args.coordinator, args.num_processes, args.process_id)
     if not args.distributed and all(v is None for v in named):
         return False
@@ -97,11 +97,11 @@ def _join(args) -> bool:
     try:
         distributed.start(group)
     except distributed.JoinError as e:
-        _lost(f"sepjax: error: {e}")
+        lost(f"{prog}: error: {e}")
     return True
 
 
-def _lost(line: str):
+def lost(line: str):
     """Print ``line`` and end the process at once: JAX's own shutdown would wait
     for the lost process at a barrier and then abort with a stack trace."""
     print(line, file=sys.stderr, flush=True)
@@ -145,7 +145,7 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--force", action="store_true", help=FORCE_HELP)
     sw.add_argument("--resume", type=Path, metavar="DIR", help="continue the sweep in DIR")
     sw.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    _distributed_args(sw)
+    distributed_args(sw)
     fh = sub.add_parser("fit-hydro", help="fit the UUV's cl, cd, cm polynomials to a CFD table")
     fh.add_argument("table", type=Path, help="CSV with columns alpha_deg, cl, cd, cm")
     fh.add_argument("--degree", type=int, default=3, help="polynomial degree (default 3)")
@@ -337,13 +337,13 @@ def _sweep_cmd(args) -> int:
 
     if args.resume is not None and not (args.resume / "sweep.json").is_file():
         raise ConfigError(f"--resume {args.resume}: no sweep.json there")
-    joined = _join(args)
+    joined = join(args)
     write = not joined or distributed.writes()
     folder = args.resume if args.resume is not None else args.out
     try:
         return _sweep_points(args, sweep, write)
     except batch.ProcessGroupLost as e:
-        _lost(f"sepjax: error: lost the process group ({e}); the rows finished before are in "
+        lost(f"sepjax: error: lost the process group ({e}); the rows finished before are in "
               f"{folder}/sweep.csv: continue with sepjax sweep --resume {folder}")  # fmt: skip
 
 
