@@ -1,10 +1,13 @@
 """Sweep throughput: one process over two XLA host devices against two processes
-of one device each (``--coordinator`` on loopback), same points.
+of one device each (``--coordinator`` on loopback), same points. With
+``--pareto K``, the optimiser's Pareto front of K weights instead, also on one
+process of one device (how it ran before its batches were spread).
 
-Not a test. Each setting runs the same `sepjax sweep` twice with its own fresh
+Not a test. Each setting runs the same command twice with its own fresh
 compilation cache; the second run's wall time excludes most compilation. The
-commands' XLA:CPU settings apply in both (``sepjax.xla_cpu``):
+commands' XLA:CPU settings apply in all (``sepjax.xla_cpu``):
     python benchmarks/distributed.py [--points N] [--chunk C] [--json FILE]
+    python benchmarks/distributed.py --pareto K [--steps S] [--json FILE]
 """
 
 from __future__ import annotations
@@ -32,13 +35,18 @@ def sweep_args(n_points: int, chunk: int) -> list[str]:
             "--no-plots", "--set", 'sim.contact="hard"']  # fmt: skip
 
 
-def run(setting: str, args: list[str], out: Path, cache: Path) -> float:
+def pareto_args(k: int, steps: int) -> list[str]:
+    return ["--pareto", str(k), "--steps", str(steps), "--no-plots"]
+
+
+def run(setting: str, args: list[str], out: Path, cache: Path, module: str = "sepjax") -> float:
     env = dict(os.environ, SEPJAX_CACHE_DIR=str(cache))
     env.pop("XLA_FLAGS", None)
-    cmd = [sys.executable, "-m", "sepjax", *args, "--out", str(out), "--force"]
+    cmd = [sys.executable, "-m", module, *args, "--out", str(out), "--force"]
     t = time.perf_counter()
-    if setting == "1 process × 2 devices":
-        env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+    if setting.startswith("1 process"):
+        if setting == "1 process × 2 devices":
+            env["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
         subprocess.run(cmd, env=env, check=True, capture_output=True)
     else:
         port = free_port()
@@ -55,19 +63,27 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=64)
     ap.add_argument("--chunk", type=int, default=16)
+    ap.add_argument("--pareto", type=int, metavar="K", help="time python -m optimize --pareto K")
+    ap.add_argument("--steps", type=int, default=10, help="with --pareto: Adam steps")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
-    args = sweep_args(a.points, a.chunk)
-    res = {"points": a.points, "chunk": a.chunk, "case": "default, hard contact",
-           "date": time.strftime("%Y-%m-%d")}  # fmt: skip
+    settings = ["1 process × 2 devices", "2 processes × 1 device"]
+    if a.pareto:
+        module, args, unit, count = "optimize", pareto_args(a.pareto, a.steps), "weights", a.pareto
+        settings.insert(0, "1 process × 1 device")
+        res = {"pareto": a.pareto, "steps": a.steps, "case": "default"}
+    else:
+        module, args, unit, count = "sepjax", sweep_args(a.points, a.chunk), "points", a.points
+        res = {"points": a.points, "chunk": a.chunk, "case": "default, hard contact"}
+    res["date"] = time.strftime("%Y-%m-%d")
     with tempfile.TemporaryDirectory() as tmp:
-        for setting in ("1 process × 2 devices", "2 processes × 1 device"):
+        for setting in settings:
             cache = Path(tmp) / f"cache{len(res)}"
-            cold = run(setting, args, Path(tmp) / "out", cache)
-            warm = run(setting, args, Path(tmp) / "out", cache)
-            res[setting] = {"cold_s": cold, "warm_s": warm, "points_per_s_warm": a.points / warm}
+            cold = run(setting, args, Path(tmp) / "out", cache, module)
+            warm = run(setting, args, Path(tmp) / "out", cache, module)
+            res[setting] = {"cold_s": cold, "warm_s": warm, f"{unit}_per_s_warm": count / warm}
             print(f"{setting}: {cold:.1f} s cold, {warm:.1f} s with its programs cached, "
-                  f"{a.points / warm:.2f} points/s", flush=True)  # fmt: skip
+                  f"{count / warm:.2f} {unit}/s", flush=True)  # fmt: skip
     if a.json:
         a.json.write_text(json.dumps(res, indent=2) + "\n")
 

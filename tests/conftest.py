@@ -60,6 +60,22 @@ def w05(tmp_path_factory):
     return out
 
 
+# The optimiser's Pareto run of test_optimize, which test_distributed repeats over
+# two processes: both in the xdist group "distributed", so it runs once.
+PARETO = ("--pareto", "2", "--steps", "4", "--screen", "0")
+
+
+@pytest.fixture(scope="session")
+def pareto(tmp_path_factory):
+    """``python -m optimize --pareto 2 --steps 4 --screen 0`` on the short case, in this process."""
+    from optimize import cli
+
+    out = tmp_path_factory.mktemp("pareto") / "run"
+    sets = [a for s in SHORT for a in ("--set", s)]
+    assert cli.main([*PARETO, *sets, "--out", str(out)]) == 0
+    return out
+
+
 # Files whose tests take longest start first, so the two workers finish together
 # (longest-first packing); within a file the order is unchanged.
 HEAVY_FIRST = ("test_calibrate.py", "test_optimize.py", "test_robust.py", "test_sensitivity.py",

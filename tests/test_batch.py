@@ -68,13 +68,36 @@ SHARDED = textwrap.dedent("""
     for name, a, c in zip(two.metrics._fields, two.metrics, one.metrics):
         np.testing.assert_allclose(a, c, rtol=1e-12, atol=1e-12, err_msg=name)
     print("SHARDED-OK", len(ps))
+
+    # spread: 3 rows over 2 devices, padded and cut back along out_axis; a
+    # reduction (out_axis None) of rows that do not divide is left whole.
+    import jax.numpy as jnp
+    seen = []
+    def traced(f):
+        g = jax.jit(f)
+        def call(*a):
+            seen.append(a[0].sharding.spec)
+            return g(*a)
+        return call
+    x, y = np.arange(3.0), 2.0
+    got = batch.spread(traced(lambda x, y: (x * y, x + y)), (x, y), (True, False))
+    np.testing.assert_array_equal(got[0], x * y)
+    np.testing.assert_array_equal(got[1], x + y)
+    two = batch.spread(traced(lambda x, y: jnp.stack([x, x + y])), (x, y), (True, False), out_axis=1)
+    np.testing.assert_array_equal(two, np.stack([x, x + y]))
+    total = traced(lambda x, y: jnp.sum(x) * y)
+    assert float(batch.spread(total, (x, y), (True, False), out_axis=None)) == 6.0
+    assert float(batch.spread(total, (np.arange(4.0), y), (True, False), out_axis=None)) == 12.0
+    assert [tuple(s) for s in seen] == [("batch",), ("batch",), (), ("batch",)], seen
+    print("SPREAD-OK")
 """)
 
 
 def test_sharded_over_two_host_devices_equals_one_device():
+    """batch.evaluate, and batch.spread for any jitted batch."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     code = SHARDED.format(short=SHORT)
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          timeout=300)  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "SHARDED-OK 3" in out.stdout
+    assert "SHARDED-OK 3" in out.stdout and "SPREAD-OK" in out.stdout

@@ -1,7 +1,9 @@
 """One sweep across two local processes (loopback coordinator, gloo): the same rows
-as one process, a lost process fails the other fast, and --resume completes it."""
+as one process, a lost process fails the other fast, and --resume completes it;
+the optimiser's Pareto front over two processes is the one of one process."""
 
 import csv
+import json
 import signal
 import socket
 import subprocess
@@ -9,7 +11,7 @@ import sys
 import time
 
 import pytest
-from conftest import SHORT
+from conftest import PARETO, SHORT
 
 from sepjax import cli, distributed
 
@@ -26,9 +28,9 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start(out, n=2):
+def start(out, n=2, command=("sepjax", *SWEEP)):
     port = free_port()
-    return [subprocess.Popen([sys.executable, "-m", "sepjax", *SWEEP, "--out", str(out),
+    return [subprocess.Popen([sys.executable, "-m", *command, "--out", str(out),
                               "--coordinator", f"127.0.0.1:{port}", "--num-processes", str(n),
                               "--process-id", str(i)],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -122,3 +124,18 @@ def test_the_command_needs_a_shared_out_folder(capsys):
     assert cli.main([*SWEEP, "--coordinator", "h:5000", "--num-processes", "2",
                      "--process-id", "0"]) == cli.EXIT_USAGE  # fmt: skip
     assert "--out: required across processes" in capsys.readouterr().err
+
+
+def test_a_pareto_front_over_two_processes_is_the_one_of_one(tmp_path, pareto):
+    """Its weights' Adam steps and hard-mode blocks split over the two processes'
+    devices (batch.spread); process 0 alone writes."""
+    out = tmp_path / "two"
+    sets = [a for s in SHORT for a in ("--set", s)]
+    procs = start(out, command=("optimize", *PARETO, *sets))
+    outs = [p.communicate(timeout=LIMIT_S) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [e[-2000:] for _, e in outs]
+    assert "process 0 writes" in outs[1][0] and "wrote" not in outs[1][0]
+    assert_rows_equal(rows(out / "pareto.csv"), rows(pareto / "pareto.csv"))
+    assert sorted(f.name for f in out.iterdir()) == sorted(f.name for f in pareto.iterdir())
+    got, want = (json.loads((d / "result.json").read_text())["front"] for d in (out, pareto))
+    assert [r["design"] for r in got] == [r["design"] for r in want]

@@ -225,9 +225,9 @@ def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
     assert [int(r["step"]) for r in rows] == list(range(saved + 2))
 
 
-def test_pareto_front_stiffness_rises_from_the_load_end_to_the_pitch_end(tmp_path):
-    out = tmp_path / "pareto"
-    assert run("--pareto", "2", "--steps", "4", "--screen", "0", "--out", str(out)) == 0
+@pytest.mark.xdist_group("distributed")  # with the run's two-process twin
+def test_pareto_front_stiffness_rises_from_the_load_end_to_the_pitch_end(pareto):
+    out = pareto
     rows = list(csv.DictReader(open(out / "pareto.csv")))
     assert [float(r["weight"]) for r in rows] == [0.0, 1.0]
     k_load, k_pitch = (float(r["stiffness"]) for r in rows)
