@@ -146,7 +146,9 @@ def parse_design(text: str | None, base) -> dz.Design:
                 d[key] = float(value)
             except ValueError:
                 raise ConfigError(must(f"--design {key}", value, "a number")) from None
-    return dz.Design(**d)
+    # float64 arrays like every built leaf (not weakly typed Python floats), so
+    # --evaluate runs the library's compiled program
+    return dz.Design(**{k: np.asarray(v, np.float64) for k, v in d.items()})
 
 
 def _evaluate(a) -> int:

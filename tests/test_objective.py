@@ -46,15 +46,18 @@ DESIGNS = [
 ]  # in a 2.8266 m tube
 
 
-# The gradient tests share one compiled value_and_grad: keep them on one worker.
+# The gradient tests share one compiled value_and_grad (float64 design leaves, as
+# --evaluate passes them; weakly typed floats would compile another): one worker.
 @pytest.mark.xdist_group("objective-gradient")
 @pytest.mark.parametrize("design", DESIGNS)
 def test_gradient_matches_central_finite_differences(setup, design):
     params, obj = setup
-    t, g = ob.value_and_grad_jit(dz.Design(*map(jnp.asarray, design)), params, obj)
+    t, g = ob.value_and_grad_jit(dz.Design(*np.asarray(design, np.float64)), params, obj)
 
     def j(x):  # J from the same compiled program as the gradient
-        return ob.value_and_grad_jit(dz.Design(*map(jnp.asarray, x)), params, obj)[0].objective
+        return ob.value_and_grad_jit(dz.Design(*np.asarray(x, np.float64)), params, obj)[
+            0
+        ].objective
 
     x = np.array(design)
     for i, name in enumerate(dz.NAMES):
@@ -64,7 +67,7 @@ def test_gradient_matches_central_finite_differences(setup, design):
         assert float(getattr(g, name)) == pytest.approx(fd, rel=1e-4), name
     # Gaskets enter and leave contact within this run: some slot is loaded in
     # stage 2 and later unloaded while the sub-vehicle is still in the tube.
-    tr = integrate.simulate(dz.apply(params, dz.Design(*map(jnp.asarray, design)))).trajectory
+    tr = integrate.simulate(dz.apply(params, dz.Design(*np.asarray(design, np.float64)))).trajectory
     in_tube = np.asarray(tr.stage) == 2
     comp = np.asarray(tr.compression_right)[in_tube]
     loaded = comp.max(axis=0) > 1e-4
@@ -75,7 +78,7 @@ def test_gradient_matches_central_finite_differences(setup, design):
 @pytest.mark.xdist_group("objective-gradient")
 def test_reverse_mode_through_the_checkpointed_scan_equals_forward_mode(setup):
     params, obj = setup
-    d = dz.Design(jnp.array(7e5), jnp.array(18.6), jnp.array(0.15))
+    d = dz.Design(*np.array([7e5, 18.6, 0.15]))  # float64, as the other gradient tests
     _, g_fwd = ob.value_and_grad_jit(d, params, obj)
     g_rev = jax.jit(jax.grad(lambda d: ob.terms(d, params, obj).objective))(d)
     for name in dz.NAMES:

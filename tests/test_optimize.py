@@ -125,12 +125,12 @@ def test_evaluate_prints_j_and_the_physical_gradient(capsys, short_params):
     )
     other = json.loads(capsys.readouterr().out)
     assert other["design"]["count"] == 16.5 and other["objective"] != out["objective"]
-    # the library's gradient: smooth, relaxed count (weakly typed scalars, as the
-    # CLI's floats are, so this reuses the CLI's program)
+    # the library's gradient: smooth, relaxed count (float64 scalars, as the CLI's
+    # design is, so this and test_objective reuse the CLI's program)
     p = ob.with_mode(short_params, "smooth")
     obj = ob.baseline(short_params, 0.5)
-    spacing = jnp.asarray(float(p.gaskets.spacing))
-    _, g = ob.value_and_grad_jit(dz.Design(jnp.array(8e5), jnp.array(16.5), spacing), p, obj)
+    d = dz.Design(*np.array([8e5, 16.5, float(p.gaskets.spacing)]))
+    _, g = ob.value_and_grad_jit(d, p, obj)
     assert other["gradient"]["stiffness"] == pytest.approx(float(g.stiffness), rel=1e-10)
 
 
