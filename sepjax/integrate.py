@@ -9,6 +9,7 @@ optional progress bar); batches are compiled in ``batch``, gradients in
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -131,20 +132,22 @@ def _start(params, y0) -> Carry:
     return jax.tree_util.tree_map(typed, carry)
 
 
+@jax.checkpoint
+def _block(carry: Carry, params, temperature) -> Carry:
+    """``sim.save_every`` steps from ``carry``: one scan, so the compiled program
+    holds one copy of the RK4 step (it dominates the compile time)."""
+
+    def one(c, _):
+        return _step(c, params, temperature), None
+
+    return jax.lax.scan(one, carry, None, params.sim.save_every)[0]
+
+
 def _advance(carry: Carry, params, temperature, n_chunks: int):
     """``n_chunks`` blocks of ``sim.save_every`` steps: (carry, their n_chunks samples)."""
 
-    @jax.checkpoint
-    def block(carry, params, temperature):
-        # One scan over the block's steps, so the compiled program holds one copy
-        # of the RK4 step (it dominates the compile time).
-        def one(c, _):
-            return _step(c, params, temperature), None
-
-        return jax.lax.scan(one, carry, None, params.sim.save_every)[0]
-
     def chunk(carry, _):
-        return block(carry, params, temperature), _sample(carry, params)
+        return _block(carry, params, temperature), _sample(carry, params)
 
     return jax.lax.scan(chunk, carry, None, n_chunks)
 
@@ -180,17 +183,44 @@ def compiled_rollout(params, temperature) -> Result:
     return rollout(params, temperature=temperature)
 
 
-def segments(n_chunks: int, aim: int = 25) -> int:
-    """The number of equal segments ``simulate`` runs ``n_chunks`` saved blocks in:
-    the divisor of n_chunks nearest to ``aim`` (its progress reports)."""
-    divisors = [d for d in range(1, n_chunks + 1) if n_chunks % d == 0]
-    return min(divisors, key=lambda d: (abs(d - aim), d))
+# simulate's calls: SEGMENT saved blocks each, the last one fewer. The count of
+# blocks a call advances is data, so every run length shares its programs.
+SEGMENT = 50
 
 
-# The jit boundary of ``simulate``: a run is one program for its first carry,
-# one for a segment (called ``segments`` times) and one for the Result. The
-# programs hold no host callback, so JAX's persistent cache can keep them
-# (an executable with a callback is never cached).
+def _segment_blocks(carry: Carry, params, temperature, n):
+    """The first ``n`` (≤ SEGMENT, data) blocks from ``carry``: (carry, their
+    samples in a (SEGMENT, …) buffer whose rows past ``n`` are zeros)."""
+    shapes = jax.eval_shape(_sample, carry, params)
+    buf = jax.tree_util.tree_map(lambda a: jnp.zeros((SEGMENT, *a.shape), a.dtype), shapes)
+
+    def chunk(i, state):
+        c, b = state
+        b = jax.tree_util.tree_map(lambda a, x: a.at[i].set(x), b, _sample(c, params))
+        return _block(c, params, temperature), b
+
+    return jax.lax.fori_loop(0, n, chunk, (carry, buf))
+
+
+def _without_run_length(params):
+    """``params`` with ``sim.n_steps`` set to 0: simulate's programs take the run
+    length as data, and the step count is static (part of a program's signature).
+    Not validated: nothing reads the count inside these programs."""
+    sim = object.__new__(type(params.sim))
+    for f in dataclasses.fields(params.sim):
+        object.__setattr__(sim, f.name, getattr(params.sim, f.name))
+    object.__setattr__(sim, "n_steps", 0)
+    out = object.__new__(type(params))
+    for f in dataclasses.fields(params):
+        object.__setattr__(out, f.name, sim if f.name == "sim" else getattr(params, f.name))
+    return out
+
+
+# The jit boundary of ``simulate``: a run is one program for its first carry, one
+# for a segment (called once per SEGMENT blocks), one for the last sample and one
+# for the metrics, the same for every run length. The programs hold no host
+# callback, so JAX's persistent cache can keep them (an executable with a
+# callback is never cached).
 _TRACES = [0]
 
 
@@ -201,13 +231,13 @@ def _traced(fn):
         _TRACES[0] += 1
         return fn(*args)
 
-    return counted
+    return jax.jit(counted)
 
 
-_begin = jax.jit(_traced(lambda params: _start(params, initial_state(params))))
-_segment = jax.jit(_traced(_advance), static_argnums=3)
-_end = jax.jit(_traced(lambda carry, parts, params, temperature: _finish(
-    carry, jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts), params, temperature)))  # fmt: skip
+_begin = _traced(lambda params: _start(params, initial_state(params)))
+_segment = _traced(_segment_blocks)
+_last = _traced(_sample)
+_metrics = _traced(mx.finish)
 
 
 def compiled_programs() -> int:
@@ -216,30 +246,35 @@ def compiled_programs() -> int:
 
 
 def simulate(params, *, temperature=None, progress: bool = False) -> Result:
-    """Compile (once per static configuration) and run ``rollout``, in
-    ``segments`` equal parts; the same Result bit for bit.
+    """Compile (once per static configuration other than the run length) and run
+    ``rollout``, SEGMENT saved blocks per call; the same Result bit for bit.
 
     With ``progress`` a tqdm bar shows the steps done once the run has taken
     more than two seconds; with or without it the programs are the same.
     """
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     temperature = tuple(jnp.asarray(v, jnp.float64) for v in temperature)
-    n_chunks = params.sim.n_steps // params.sim.save_every
-    m = segments(n_chunks)
+    every = params.sim.save_every
+    n_chunks = params.sim.n_steps // every
+    q = _without_run_length(params)
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=params.sim.n_steps, unit="step", delay=2.0, desc="simulate", leave=False)
     try:
-        carry, parts = _begin(params), []
-        for _ in range(m):
-            carry, samples = _segment(carry, params, temperature, n_chunks // m)
-            parts.append(samples)
+        carry, parts = _begin(q), []
+        for lo in range(0, n_chunks, SEGMENT):
+            n = min(SEGMENT, n_chunks - lo)
+            carry, buf = _segment(carry, q, temperature, jnp.asarray(n, jnp.int64))
+            parts.append(jax.tree_util.tree_map(lambda a, n=n: a[:n], buf))
             if bar is not None:
                 jax.block_until_ready(carry.k)
-                bar.update(params.sim.n_steps // m)
-        return _end(carry, parts, params, temperature)
+                bar.update(n * every)
+        last = _last(carry, q)
+        samples = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts,
+                                         jax.tree_util.tree_map(lambda a: a[None], last))  # fmt: skip
+        return Result(Trajectory(*samples), _metrics(carry.acc, temperature), carry.y)
     finally:
         if bar is not None:
             bar.close()

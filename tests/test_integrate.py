@@ -99,20 +99,27 @@ def test_saved_samples_span_the_run():
 
 
 def test_simulate_in_segments_is_the_whole_rollout_bit_for_bit_with_or_without_a_bar():
-    p = make_params("sim.duration=0.65")  # a run length no other test compiles
+    p = make_params("sim.duration=0.65")  # 650 blocks: 13 calls of integrate.SEGMENT = 50
     whole = integrate.compiled_rollout(p, tuple(jnp.asarray(v) for v in mx.DEFAULT_TEMPERATURE))
-    before = integrate.compiled_programs()
     plain = integrate.simulate(p)
-    # one program each for the first carry, a segment (all 25 calls) and the Result
-    assert integrate.compiled_programs() == before + 3
     before = integrate.compiled_programs()
     shown = integrate.simulate(p, progress=True)
     assert integrate.compiled_programs() == before  # the bar adds no program
     for x, y, z in zip(*(jax.tree_util.tree_leaves(r) for r in (whole, plain, shown))):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
         np.testing.assert_array_equal(np.asarray(x), np.asarray(z))
-    assert integrate.segments(p.sim.n_steps // p.sim.save_every) == 25  # 650 blocks
 
 
-def test_segments_divide_the_run_as_near_to_25_parts_as_they_can():
-    assert [integrate.segments(n) for n in (2000, 600, 7, 1, 48, 26)] == [25, 25, 7, 1, 24, 26]
+def test_another_run_length_reuses_simulates_programs_and_ends_where_it_should():
+    """The run length is data: 0.6 s (600 blocks, 12 full calls) and 0.627 s (627
+    blocks, the last call 27) share the programs, and the shorter run is the
+    longer one's start bit for bit."""
+    short = make_params("sim.duration=0.6")
+    integrate.simulate(short)
+    before = integrate.compiled_programs()
+    a = integrate.simulate(short).trajectory
+    b = integrate.simulate(short.replace(sim=short.sim.replace(n_steps=6270))).trajectory
+    assert integrate.compiled_programs() == before
+    assert a.t.shape == (601,) and b.t.shape == (628,)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y)[:601])
