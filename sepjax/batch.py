@@ -136,10 +136,8 @@ def evaluate(
     b = size(batched)
     if not 1 <= chunk:
         raise ValueError(f"chunk = {chunk}: must be >= 1")
-    m = mesh(devices)
-    n_dev = m.devices.size
+    n_dev = mesh(devices).devices.size
     chunk = -(-min(chunk, max(b - start, 1)) // n_dev) * n_dev
-    sharding = NamedSharding(m, PartitionSpec("batch"))
     tau = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     tau = tuple(jnp.asarray(v, jnp.float64) for v in tau)
     fn = _program(keep_trajectory)
@@ -154,7 +152,7 @@ def evaluate(
             hi = min(lo + chunk, b)
             idx = np.minimum(np.arange(lo, lo + chunk), b - 1)  # pad with the last sample
             part = jax.tree_util.tree_map(lambda a, idx=idx: np.asarray(a)[idx], batched)
-            metrics, traj = _call(fn, part, tau, sharding)
+            metrics, traj = spread(fn, (part, tau), (True, False), devices=devices)
             metrics = jax.tree_util.tree_map(lambda a, n=hi - lo: np.asarray(a)[:n], metrics)
             if traj is not None:
                 traj = jax.tree_util.tree_map(lambda a, n=hi - lo: np.asarray(a)[:n], traj)
@@ -169,14 +167,6 @@ def evaluate(
         if bar is not None:
             bar.close()
     return concatenate(parts)
-
-
-def _call(fn, part, tau, sharding):
-    """One chunk through ``fn`` on ``sharding``'s devices; its outputs as host
-    arrays of the whole chunk, in every process."""
-    if jax.process_count() == 1:
-        return fn(jax.device_put(part, sharding), tau)
-    return _gather(lambda: fn(_place(part, sharding), tau))
 
 
 def _place(tree, sharding):
