@@ -33,7 +33,16 @@ from sepjax import batch, distributed
 from sepjax import metrics as mx
 from sepjax import uncertainty as un
 from sepjax.case import prepare
-from sepjax.cli import EXIT_USAGE, FORCE_HELP, distributed_args, join, lost, out_dir, setup_process
+from sepjax.cli import (
+    EXIT_USAGE,
+    FORCE_HELP,
+    check_out,
+    distributed_args,
+    join,
+    lost,
+    out_dir,
+    setup_process,
+)
 from sepjax.config import Config, ConfigError, as_run
 from sepjax.files import write_json, write_text
 from sepjax.keys import must
@@ -87,6 +96,14 @@ def parser() -> argparse.ArgumentParser:
                     f"(default {robust.FRESH_SAMPLES})")  # fmt: skip
     distributed_args(ap, "the run")
     return ap
+
+
+def _then(a) -> str:
+    """What to do after a run across processes stopped early."""
+    folder = a.resume or a.out
+    if a.robust is None and (folder / "checkpoint.npz").is_file():
+        return f"continue from its last checkpoint with python -m optimize --resume {folder}"
+    return "run it again (no checkpoint was written)"
 
 
 def _say(write: bool, line: str) -> None:
@@ -256,6 +273,8 @@ def _optimize(a, write: bool = True) -> int:
             if write and state.step % s["checkpoint_every"] == 0:
                 store.save_checkpoint(out, state, pareto_weights=pw)
     except KeyboardInterrupt:
+        if jax.process_count() > 1:  # the others may be a step apart: no common finish
+            raise
         interrupted = True
         print("\noptimize: interrupted; keeping the best design so far", file=sys.stderr)
     finally:
@@ -528,19 +547,24 @@ def main(argv=None) -> int:
         if a.evaluate:
             if a.weight is None:
                 raise ConfigError("--weight: required with --evaluate (a number in [0, 1])")
-            if a.coordinator is not None or a.distributed:
-                raise ConfigError(
-                    "--evaluate: runs in one process (no --coordinator, --distributed)"
-                )
+            if a.distributed or any(v is not None for v in (a.coordinator, a.num_processes,
+                                                             a.process_id)):  # fmt: skip
+                raise ConfigError("--evaluate: runs in one process (no --coordinator, "
+                                  "--num-processes, --process-id, --distributed)")  # fmt: skip
             return _evaluate(a)
-        write = not join(a, "optimize") or distributed.writes()
+        if a.resume is None and a.out is not None:
+            check_out(a.out, a.force)  # in every process, before any joins the others
+        joined = join(a, "optimize")
+        write = not joined or distributed.writes()
         try:
             return _robust(a, write) if a.robust is not None else _optimize(a, write)
         except batch.ProcessGroupLost as e:
-            folder = a.resume or a.out
-            then = ("run it again (a robust run keeps no checkpoint)" if a.robust else
-                    f"continue from its last checkpoint with python -m optimize --resume {folder}")  # fmt: skip
-            lost(f"optimize: error: lost the process group ({e}); {then}")
+            lost(f"optimize: error: lost the process group ({e}); {_then(a)}")
+        except KeyboardInterrupt:
+            if not joined:
+                raise
+            # one process finishes its run; across processes the others may be a step apart
+            lost(f"optimize: interrupted; a run across processes stops at once; {_then(a)}")
     except ConfigError as e:
         print(f"optimize: error: {e}", file=sys.stderr)
         return EXIT_USAGE

@@ -290,6 +290,8 @@ def optimise(setup: loop.Setup, nominal, c: Conditions, measure: Measure, *, ste
             if progress is not None:
                 progress(i + 1, v)
     except KeyboardInterrupt:
+        if jax.process_count() > 1:  # the others may be a step apart: no common finish
+            raise
         interrupted = True
     best = loop.designs_of(best_z[None], count[None], b)[0]
     last = loop.designs_of(z[None], count[None], b)[0]

@@ -219,12 +219,12 @@ def spread(fn, args: tuple, batched: Sequence[bool], *, out_axis: int | None = 0
     of the device count, and every output leaf is cut back along ``out_axis``.
     With ``out_axis=None`` (outputs that reduce over the batch, where a padded
     row would count) a batch that does not divide runs whole on every device.
-    On one device this is ``fn(*args)``.
+    With one device in all and ``devices`` not given this is ``fn(*args)``.
     """
+    if devices is None and jax.device_count() == 1:
+        return fn(*args)
     m = mesh(devices)
     n_dev = m.devices.size
-    if n_dev == 1 and jax.process_count() == 1:
-        return fn(*args)
     sizes = {size(a) for a, b in zip(args, batched) if b}
     if len(sizes) != 1:
         raise ValueError(f"spread: the batched arguments need one leading size, not {sizes}")

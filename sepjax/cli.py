@@ -194,16 +194,22 @@ def out_dir(out: Path | None, force: bool) -> Path:
         while out.exists():
             out = Path("runs") / f"{stamp}-{i}"
             i += 1
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a folder")
+    check_out(out, force)
     if out.is_dir() and any(out.iterdir()):
-        if not force:
-            raise ConfigError(
-                f"--out {out}: folder is not empty (--force removes what sepjax wrote there "
-                "before and writes into it)"
-            )
         clear_written(out)
     return out
+
+
+def check_out(out: Path, force: bool) -> None:
+    """ConfigError unless ``out`` can be written: absent, an empty folder, or
+    ``force``. Changes nothing (every process of a distributed run checks)."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise ConfigError(
+            f"--out {out}: folder is not empty (--force removes what sepjax wrote there "
+            "before and writes into it)"
+        )
 
 
 def _trim_cmd(args) -> int:

@@ -89,6 +89,14 @@ SHARDED = textwrap.dedent("""
     assert float(batch.spread(total, (x, y), (True, False), out_axis=None)) == 6.0
     assert float(batch.spread(total, (np.arange(4.0), y), (True, False), out_axis=None)) == 12.0
     assert [tuple(s) for s in seen] == [("batch",), ("batch",), (), ("batch",)], seen
+    # one chosen device that is not the default one is used, not skipped
+    placed, plus = [], jax.jit(lambda x: x + 1.0)
+    def where(x):
+        placed.append(x.devices())
+        return plus(x)
+    out = batch.spread(where, (x,), (True,), devices=jax.devices()[1:])
+    np.testing.assert_array_equal(out, x + 1.0)
+    assert placed == [{{jax.devices()[1]}}], placed
     print("SPREAD-OK")
 """)
 
