@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from sepjax import geometry as geo
 from sepjax import kinematics as kin
@@ -267,13 +268,19 @@ def simulate(params, *, temperature=None, progress: bool = False) -> Result:
         for lo in range(0, n_chunks, SEGMENT):
             n = min(SEGMENT, n_chunks - lo)
             carry, buf = _segment(carry, q, temperature, jnp.asarray(n, jnp.int64))
-            parts.append(jax.tree_util.tree_map(lambda a, n=n: a[:n], buf))
+            parts.append((buf, n))
             if bar is not None:
                 jax.block_until_ready(carry.k)
                 bar.update(n * every)
         last = _last(carry, q)
-        samples = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts,
-                                         jax.tree_util.tree_map(lambda a: a[None], last))  # fmt: skip
+
+        # The rows are joined on the host: eager jax slicing and concatenation
+        # would compile small programs per run length in every new process.
+        def join(*leaves):
+            rows = [np.asarray(a)[:n] for a, (_, n) in zip(leaves, parts)]
+            return jnp.asarray(np.concatenate([*rows, np.asarray(leaves[-1])[None]]))
+
+        samples = jax.tree_util.tree_map(join, *(b for b, _ in parts), last)
         return Result(Trajectory(*samples), _metrics(carry.acc, temperature), carry.y)
     finally:
         if bar is not None:
