@@ -50,10 +50,13 @@ def test_calibrated_sets_show_the_papers_trade_off(config, tmp_path):
 
     Both sets: pitch falls, load rises, UUV pitch excursion falls with k_e; no
     strikes; trim within 1 % of Table 2; left compression grows to the top.
-    The defaults keep the bottom-left gaskets within 0.1 mm of the preload and
-    4 of the six n = 20 cells within ±30 %, but the right wall does not peak in
-    the middle; paper_match has that peak and 5 or more cells within ±30 %
-    (all within ±50 %), its bottom-left mean 3 µm over 0.6 mm (MODEL.md §12).
+    Both keep the bottom-left gaskets within 0.1 mm of the preload. The
+    defaults have 4 of the six n = 20 cells within ±30 %, but the right wall
+    does not peak in the middle: none of 2 048 parameter sets screened inside
+    the plausible ranges has both wall patterns (MODEL.md §12,
+    calibration/orderings.py);
+    paper_match has that peak and 5 or more cells within ±30 % (all within
+    ±50 %).
     """
     path = None if config is None else Path(__file__).parents[1] / config
     cfg = Config.load(path)
@@ -69,9 +72,9 @@ def test_calibrated_sets_show_the_papers_trade_off(config, tmp_path):
     assert abs(float(params.uuv.elevator_moment) / 4470.44 - 1) < 0.01
     left20 = next(t for t in r["table3"] if t["side"] == "left" and t["count"] == 20)
     a = r["agreement"]
+    assert left20["bottom_mm"] <= 0.6
     if config is None:
-        assert left20["bottom_mm"] <= 0.6
         assert a["within_30"] >= 4
-    else:  # its bottom-left mean is 0.603 mm, 3 µm above the issue's 0.6 (README, Calibration)
+    else:
         assert a["within_30"] >= 5 and a["within_50"] == 6
         assert holds["right gaskets' maximum compression peaks in the middle"]
