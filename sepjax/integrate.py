@@ -185,8 +185,10 @@ def compiled_rollout(params, temperature) -> Result:
 
 
 # simulate's calls: SEGMENT saved blocks each, the last one fewer. The count of
-# blocks a call advances is data, so every run length shares its programs.
-SEGMENT = 50
+# blocks a call advances is data, so every run length shares its programs. Each
+# call costs about 0.3 ms beyond its steps: 50 blocks a call made the default
+# hard rollout 1.4 × one whole scan, 500 about 1.1 × (benchmarks/RESULTS.md).
+SEGMENT = 500
 
 
 def _segment_blocks(carry: Carry, params, temperature, n):

@@ -99,7 +99,7 @@ def test_saved_samples_span_the_run():
 
 
 def test_simulate_in_segments_is_the_whole_rollout_bit_for_bit_with_or_without_a_bar():
-    p = make_params("sim.duration=0.65")  # 650 blocks: 13 calls of integrate.SEGMENT = 50
+    p = make_params("sim.duration=0.65")  # 650 blocks: calls of integrate.SEGMENT = 500 and 150
     whole = integrate.compiled_rollout(p, tuple(jnp.asarray(v) for v in mx.DEFAULT_TEMPERATURE))
     plain = integrate.simulate(p)
     before = integrate.compiled_programs()
@@ -111,8 +111,8 @@ def test_simulate_in_segments_is_the_whole_rollout_bit_for_bit_with_or_without_a
 
 
 def test_another_run_length_reuses_simulates_programs_and_ends_where_it_should():
-    """The run length is data: 0.6 s (600 blocks, 12 full calls) and 0.627 s (627
-    blocks, the last call 27) share the programs, and the shorter run is the
+    """The run length is data: 0.6 s (600 blocks, calls of 500 and 100) and 0.627 s
+    (627 blocks, the last call 127) share the programs, and the shorter run is the
     longer one's start bit for bit."""
     short = make_params("sim.duration=0.6")
     integrate.simulate(short)
