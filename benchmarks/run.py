@@ -1,14 +1,19 @@
 """sepjax against its peers on the same model and case, in one process and one run.
 
-    python benchmarks/run.py [--quick] [--json FILE]
+    python benchmarks/run.py [--quick] [--json FILE] [--xla-default]
 
-The default separation (2 s, 20 000 RK4 steps of 0.1 ms). sepjax: compile,
+The default separation (2 s, 20 000 RK4 steps of 0.1 ms) with the physics
+the peers lack switched off (``benchmarks.peers.PEER_CASE``: no added mass,
+no nose lift), so every method integrates the same equations; one extra row
+times sepjax on the full default physics. sepjax: compile,
 forward rollout (smooth and hard), one gradient of J, batch throughput at
 B = 1, 64, 1024, peak memory. Peers on the same equations: scipy solve_ivp
 (RK45, rtol 1e-8), a numba fixed-step RK4 loop, diffrax (Tsit5, fixed step
 and adaptive). Accuracy of each is its max |q − q_ref| over the saved samples
 (1 ms apart) against a converged reference (sepjax RK4 at 0.01 ms), in smooth
-mode. Needs the `bench` extra: pip install ".[bench]".
+mode. On the commands' XLA:CPU path (``sepjax.xla_cpu``: a single rollout's
+loops compiled as one function) unless --xla-default. Needs the `bench`
+extra: pip install ".[bench]".
 """
 
 from __future__ import annotations
@@ -38,9 +43,10 @@ import numpy as np  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+from benchmarks.peers import PEER_CASE  # noqa: E402
 from optimize import design as dz  # noqa: E402
 from optimize import objective as ob  # noqa: E402
-from sepjax import batch  # noqa: E402
+from sepjax import batch, xla_cpu  # noqa: E402
 from sepjax.case import prepare  # noqa: E402
 from sepjax.config import Config  # noqa: E402
 from sepjax.integrate import compiled_rollout, initial_state, simulate  # noqa: E402
@@ -58,8 +64,9 @@ def median_time(fn, repeat):
     return statistics.median(timed(fn)[0] for _ in range(repeat))
 
 
-def params_for(*overrides):
-    return prepare(Config.load(None, list(overrides)))[0]
+def params_for(*overrides, peer=True):
+    """The default case's Params under PEER_CASE (``peer``) and ``overrides``."""
+    return prepare(Config.load(None, [*(PEER_CASE if peer else ()), *overrides]))[0]
 
 
 def q_error(y, ref):
@@ -181,12 +188,17 @@ def main():
     ap.add_argument("--quick", action="store_true", help="one repetition of each case")
     ap.add_argument("--json", type=Path, help="write the results here")
     ap.add_argument("--only", help=argparse.SUPPRESS)
+    ap.add_argument("--xla-default", action="store_true",
+                    help="XLA's default path instead of the commands' (sepjax.xla_cpu)")  # fmt: skip
     a = ap.parse_args()
+    if not a.xla_default:
+        xla_cpu.configure()  # before the first computation; the --only children inherit it
     if a.only:
         return one_case(a.only)
     rep = 1 if a.quick else 5
     res: dict = {"date": time.strftime("%Y-%m-%d"), "machine": f"{platform.processor() or platform.machine()}, "
-                 f"{os.cpu_count()} cores, {platform.system()}", "jax": jax.__version__, "quick": a.quick}  # fmt: skip
+                 f"{os.cpu_count()} cores, {platform.system()}", "jax": jax.__version__, "quick": a.quick,
+                 "xla_path": "default" if a.xla_default else "commands"}  # fmt: skip
     p = params_for()
     ph = params_for('sim.contact="hard"')
     n_steps = p.sim.n_steps
@@ -218,6 +230,13 @@ def main():
     )
     print(f"sepjax forward: compile {res['compile_s']:.2f} s, smooth {res['forward_s']:.3f} s, "
           f"hard {res['forward_hard_s']:.3f} s, error {res['forward_error_q']:.2e}")  # fmt: skip
+    # the full default physics (added mass, nose lift), which the peers do not have
+    pf, pfh = params_for(peer=False), params_for('sim.contact="hard"', peer=False)
+    simulate(pf), simulate(pfh)
+    res["forward_full_physics_s"] = median_time(lambda: simulate(pf), rep)
+    res["forward_full_physics_hard_s"] = median_time(lambda: simulate(pfh), rep)
+    print(f"sepjax forward, full default physics: smooth {res['forward_full_physics_s']:.3f} s, "
+          f"hard {res['forward_full_physics_hard_s']:.3f} s")  # fmt: skip
 
     # gradient of J
     obj = ob.baseline(p, 0.5)
@@ -252,6 +271,9 @@ def main():
     res["numba_forward_s"] = median_time(numba_run, rep)
     res["numba_error_q"] = q_error(y_nb, ref)
     res["numba_vs_sepjax_q"] = q_error(y_nb, np.asarray(simulate(p).trajectory.y))
+    if res["numba_vs_sepjax_q"] > 1e-9:
+        raise SystemExit(f"the numba loop differs from sepjax by {res['numba_vs_sepjax_q']:.2e}: "
+                         "it no longer integrates sepjax's equations under PEER_CASE")  # fmt: skip
     print(f"numba: first call {res['numba_compile_s']:.2f} s, {res['numba_forward_s']:.3f} s, "
           f"error {res['numba_error_q']:.2e}, differs from sepjax by {res['numba_vs_sepjax_q']:.1e}")  # fmt: skip
 
@@ -318,6 +340,8 @@ def table(r):
     rows = [
         ("sepjax forward, smooth", r["forward_s"], r["forward_error_q"], r["compile_s"]),
         ("sepjax forward, hard", r["forward_hard_s"], None, None),
+        ("sepjax smooth, full physics", r["forward_full_physics_s"], None, None),
+        ("sepjax hard, full physics", r["forward_full_physics_hard_s"], None, None),
         ("sepjax forward, smooth, dt 0.25 ms", r["forward_dt2.5e-4_s"], r["forward_dt2.5e-4_error_q"], None),
         ("sepjax J + gradient", r["gradient_s"], None, r["grad_compile_s"]),
         ("numba RK4 loop", r["numba_forward_s"], r["numba_error_q"], r["numba_compile_s"]),

@@ -3,7 +3,9 @@
 The same equations as ``sepjax.dynamics`` (MODEL.md §4–5, §7), written the
 way a careful user would write them for numba: one flat parameter vector,
 loops over the gasket slots and the quadrature nodes, per-step switches.
-It has no metrics and no added mass; it serves speed and accuracy peers.
+It has no metrics, no added mass and no nose lift: it is sepjax's model
+under ``benchmarks.peers.PEER_CASE``, and serves there as a speed and
+accuracy peer.
 """
 
 from __future__ import annotations
