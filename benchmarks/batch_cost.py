@@ -3,7 +3,7 @@
     python benchmarks/batch_cost.py [--rounds N] [--json FILE]
 
 One XLA device, the default case under ``benchmarks.peers.PEER_CASE`` (the
-equations the numba loop has) cut to 0.8 s (8 000 RK4 steps), through
+equations the numba loop has) cut to 1.0 s (10 000 RK4 steps, past the exit), through
 ``sepjax.batch.evaluate`` on the commands' XLA:CPU path (``sepjax.xla_cpu``;
 a batch stays on XLA's per-kernel path there). For hard and smooth contact:
 chunks of 8, 32 and 128 samples with the default 40 gasket slots, and a chunk
@@ -38,7 +38,7 @@ from sepjax.case import prepare  # noqa: E402
 from sepjax.config import Config  # noqa: E402
 from sepjax.integrate import initial_state  # noqa: E402
 
-CASE = (*PEER_CASE, "sim.duration=0.8")
+CASE = (*PEER_CASE, "sim.duration=1.0")
 VARIANTS = [(mode, slots, chunk) for mode in ("hard", "smooth")
             for slots, chunk in ((40, 8), (40, 32), (40, 128), (20, 128))]  # fmt: skip
 
