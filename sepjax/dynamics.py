@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 
 from sepjax import added_mass as am
 from sepjax import forces as fz
@@ -105,12 +106,15 @@ def interaction(q, params, switches: Switches, smooth: bool):
     return force_b, g_moment_sub, g_moment_uuv + t_moment_uuv, aux
 
 
-def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment):
-    """Newton–Euler for each body (eq 36): q̈ and the Aux."""
+def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment, inter=None):
+    """Newton–Euler for each body (eq 36): q̈ and the Aux. ``inter`` is
+    ``interaction(q, …)`` where the caller has it already."""
     m_s = params.sub.mass
     p, r = pose(q), rates(qd)
     eta1, x_s, eta2, w1 = p.eta1, p.x_s, p.eta2, r.w1
-    f_int, m_int_sub, m_int_uuv, aux = interaction(q, params, switches, smooth)
+    if inter is None:
+        inter = interaction(q, params, switches, smooth)
+    f_int, m_int_sub, m_int_uuv, aux = inter
 
     a_u, eta1_dd = am.uuv_accelerations(
         uuv_force - f_int, uuv_moment + m_int_uuv, uuv_velocity_b(q, qd), w1, params
@@ -142,8 +146,41 @@ def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment
     return qdd, aux
 
 
+# The sub-vehicle's rates are held at zero while it is locked.
+_LOCKED_RATES = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+
+
+def locked_field(t, y, args):
+    """ẏ in stage 1 (the composite body, eq 41), shape (12,); ``args = (params, switches)``."""
+    del t
+    params, _ = args
+    q, qd = positions(y), velocities(y)
+    uuv_force, uuv_moment = uuv_external(q, qd, params)
+    qdd = stage1_accelerations(q, qd, params, uuv_force, uuv_moment)
+    return jnp.concatenate([qd * _LOCKED_RATES, qdd])
+
+
+def free_field(t, y, args, inter=None):
+    """ẏ in stages 2–3 (eq 36), shape (12,). ``inter`` is ``contact(y, args)`` where
+    the caller has it already (the first RK4 stage of a step)."""
+    del t
+    params, switches = args
+    q, qd = positions(y), velocities(y)
+    uuv_force, uuv_moment = uuv_external(q, qd, params)
+    qdd, _ = stage23_accelerations(q, qd, params, switches, params.sim.smooth, uuv_force,
+                                   uuv_moment, inter)  # fmt: skip
+    return jnp.concatenate([qd, qdd])
+
+
+def contact(y, args):
+    """``interaction`` at y: the thrust and gasket loads and the Aux the metrics read."""
+    params, switches = args
+    return interaction(positions(y), params, switches, params.sim.smooth)
+
+
 def vector_field_aux(t, y, args):
-    """ẏ = f(t, y) with the Aux of this evaluation; ``args = (params, switches)``."""
+    """ẏ = f(t, y) with the Aux of this evaluation, in whichever stage
+    ``switches.locked`` says; ``args = (params, switches)``."""
     del t  # autonomous within a step: time enters only through the switches
     params, switches = args
     smooth = params.sim.smooth
@@ -153,7 +190,7 @@ def vector_field_aux(t, y, args):
     qdd1 = stage1_accelerations(q, qd, params, uuv_force, uuv_moment)
     locked = switches.locked
     qdd = jnp.where(locked, qdd1, qdd23)
-    qd_out = jnp.where(locked, qd * jnp.array([1, 1, 1, 0, 0, 0.0]), qd)
+    qd_out = jnp.where(locked, qd * _LOCKED_RATES, qd)
     return jnp.concatenate([qd_out, qdd]), aux
 
 

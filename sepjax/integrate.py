@@ -10,6 +10,7 @@ optional progress bar); batches are compiled in ``batch``, gradients in
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -19,7 +20,7 @@ import numpy as np
 from sepjax import geometry as geo
 from sepjax import kinematics as kin
 from sepjax import metrics as mx
-from sepjax.dynamics import Switches, vector_field_aux
+from sepjax.dynamics import Switches, contact, free_field, locked_field, vector_field_aux
 
 
 class Trajectory(NamedTuple):
@@ -82,10 +83,23 @@ def switches_at(k, y, latched, params) -> Switches:
     return Switches(locked, thrust, latched | (~locked & (tail >= params.tube.length)))
 
 
-# The vector field as one traced function: the RK4 step calls it four times and
-# the sample once more, and jit's trace cache then traces it once per program
-# (XLA inlines the calls, so the compiled step is the same).
+def _rk4(f, t, y, dt, args, k1):
+    """One classical RK4 step from ``k1 = f(t, y, args)``, given."""
+    k2 = f(t + 0.5 * dt, y + 0.5 * dt * k1, args)
+    k3 = f(t + 0.5 * dt, y + 0.5 * dt * k2, args)
+    k4 = f(t + dt, y + dt * k3, args)
+    return y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+# Each vector field as one traced function: an RK4 step calls it four times (the
+# sample once more), and jit's trace cache then traces it once per program (XLA
+# inlines the calls, so the compiled step is the same). ``_field`` computes both
+# stages and selects; ``_locked``, ``_free`` and ``_contact`` serve a branching
+# step.
 _field = jax.jit(vector_field_aux)
+_free = jax.jit(free_field)
+_locked = jax.jit(locked_field)
+_contact = jax.jit(contact)
 
 
 class Carry(NamedTuple):
@@ -95,11 +109,25 @@ class Carry(NamedTuple):
     acc: mx.Acc
 
 
-def _step(carry: Carry, params, temperature):
+def _step(carry: Carry, params, temperature, branch: bool):
     dt = params.sim.dt
     t = carry.k * dt
     sw = switches_at(carry.k, carry.y, carry.latched, params)
-    y_next, aux = rk4_step(_field, t, carry.y, dt, (params, sw))
+    args = (params, sw)
+    if branch:
+        # Only the step's own stage: a locked step integrates the composite body
+        # alone, a free one skips it. A single run only: under vmap the cond
+        # computes both branches and was measured slower than the select form.
+        inter = _contact(carry.y, args)  # the metrics' Aux and the first stage's loads
+        y_next = jax.lax.cond(
+            sw.locked,
+            lambda y: _rk4(_locked, t, y, dt, args, _locked(t, y, args)),
+            lambda y: _rk4(_free, t, y, dt, args, _free(t, y, args, inter)),
+            carry.y,
+        )
+        aux = inter[3]
+    else:  # both stages at every RK4 stage, selected (dynamics.vector_field_aux)
+        y_next, aux = rk4_step(_field, t, carry.y, dt, args)
     acc = mx.update(carry.acc, t, carry.y, sw, carry.latched, aux, params, temperature)
     return Carry(carry.k + 1, y_next, sw.latched, acc)
 
@@ -133,22 +161,22 @@ def _start(params, y0) -> Carry:
     return jax.tree_util.tree_map(typed, carry)
 
 
-@jax.checkpoint
-def _block(carry: Carry, params, temperature) -> Carry:
+@functools.partial(jax.checkpoint, static_argnums=(3,))
+def _block(carry: Carry, params, temperature, branch: bool = False) -> Carry:
     """``sim.save_every`` steps from ``carry``: one scan, so the compiled program
     holds one copy of the RK4 step (it dominates the compile time)."""
 
     def one(c, _):
-        return _step(c, params, temperature), None
+        return _step(c, params, temperature, branch), None
 
     return jax.lax.scan(one, carry, None, params.sim.save_every)[0]
 
 
-def _advance(carry: Carry, params, temperature, n_chunks: int):
+def _advance(carry: Carry, params, temperature, n_chunks: int, branch: bool = False):
     """``n_chunks`` blocks of ``sim.save_every`` steps: (carry, their n_chunks samples)."""
 
     def chunk(carry, _):
-        return _block(carry, params, temperature), _sample(carry, params)
+        return _block(carry, params, temperature, branch), _sample(carry, params)
 
     return jax.lax.scan(chunk, carry, None, n_chunks)
 
@@ -160,7 +188,7 @@ def _finish(carry: Carry, samples, params, temperature) -> Result:
     return Result(Trajectory(*samples), mx.finish(carry.acc, temperature), carry.y)
 
 
-def rollout(params, y0=None, *, temperature=None) -> Result:
+def rollout(params, y0=None, *, temperature=None, branch: bool = False) -> Result:
     """Integrate one separation; pure and traceable.
 
     ``y0`` defaults to ``initial_state(params)``. ``temperature`` is (τ_P [rad],
@@ -170,18 +198,23 @@ def rollout(params, y0=None, *, temperature=None) -> Result:
     Reverse-mode memory is bounded: each block of ``sim.save_every`` steps is
     rematerialised (``jax.checkpoint``), so a gradient stores one carry per
     saved sample rather than every RK4 stage of every step.
+
+    With ``branch`` each step evaluates only its own stage's equations (a
+    ``lax.cond``), which makes a single run about 15 % faster; vmapped, the cond
+    computes both stages anyway and the default select form is the faster.
+    The results agree to rounding.
     """
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     carry, samples = _advance(_start(params, y0), params, temperature,
-                              params.sim.n_steps // params.sim.save_every)  # fmt: skip
+                              params.sim.n_steps // params.sim.save_every, branch)  # fmt: skip
     return _finish(carry, samples, params, temperature)
 
 
 @jax.jit
 def compiled_rollout(params, temperature) -> Result:
     """``rollout`` jitted whole, one scan (``simulate`` runs the same in segments)."""
-    return rollout(params, temperature=temperature)
+    return rollout(params, temperature=temperature, branch=True)
 
 
 # simulate's calls: SEGMENT saved blocks each, the last one fewer. The count of
@@ -200,7 +233,7 @@ def _segment_blocks(carry: Carry, params, temperature, n):
     def chunk(i, state):
         c, b = state
         b = jax.tree_util.tree_map(lambda a, x: a.at[i].set(x), b, _sample(c, params))
-        return _block(c, params, temperature), b
+        return _block(c, params, temperature, True), b
 
     return jax.lax.fori_loop(0, n, chunk, (carry, buf))
 
@@ -250,7 +283,8 @@ def compiled_programs() -> int:
 
 def simulate(params, *, temperature=None, progress: bool = False) -> Result:
     """Compile (once per static configuration other than the run length) and run
-    ``rollout``, SEGMENT saved blocks per call; the same Result bit for bit.
+    ``rollout(…, branch=True)``, SEGMENT saved blocks per call; the same Result bit
+    for bit.
 
     With ``progress`` a tqdm bar shows the steps done once the run has taken
     more than two seconds; with or without it the programs are the same.
