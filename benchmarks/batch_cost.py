@@ -10,7 +10,9 @@ chunks of 8, 32 and 128 samples with the default 40 gasket slots, and a chunk
 of 128 with exactly the 20 real slots (``gaskets.max_count = 20``). Each
 variant is compiled first, then timed in alternating rounds (the best of two
 calls per round, the median over rounds). A straight line through the
-40-slot chunks, time per chunk-step = a + b · chunk, splits the cost into a
+40-slot chunks of 32 and 128 (a chunk of 8 may fall under the small-loop
+threshold and run as one function), time per chunk-step = a + b · chunk,
+splits the cost into a
 fixed part a (kernel dispatch, paid once per kernel whatever the chunk) and a
 part b per sample. The numba loop (one core, the same case) is timed in the
 same rounds. Needs the `bench` extra.
@@ -60,7 +62,7 @@ def main():
 
     dev = jax.devices()[:1]
     inputs = {v: stacked(*v) for v in VARIANTS}
-    for v, s in inputs.items():  # compile (and check every sample separates)
+    for v, s in inputs.items():  # compile (and check every sample stays finite)
         assert bool(np.all(batch.evaluate(s, chunk=v[2], devices=dev).ok)), v
     p = prepare(Config.load(None, list(CASE)))[0]
     n_steps, dt = int(p.sim.n_steps), float(p.sim.dt)
@@ -99,8 +101,9 @@ def main():
     print(f"{'numba':8s} {'20':>5s} {'1':>6s} {numba_ns:15.0f} {1.0:8.2f}")
     fits = {}
     for mode in ("hard", "smooth"):
-        c = np.array([v[2] for v in VARIANTS if v[0] == mode and v[1] == 40], float)
-        per_step = np.array([ns[v] * v[2] for v in VARIANTS if v[0] == mode and v[1] == 40])
+        fit = [v for v in VARIANTS if v[0] == mode and v[1] == 40 and v[2] >= 16]
+        c = np.array([v[2] for v in fit], float)
+        per_step = np.array([ns[v] * v[2] for v in fit])
         b, a0 = np.polyfit(c, per_step, 1)
         fits[mode] = {"fixed_ns_per_chunk_step": a0, "ns_per_sample_step": b}
         print(f"{mode}: fixed {a0 / 1e3:.1f} µs per chunk-step, {b:.0f} ns per sample-step")

@@ -49,7 +49,7 @@ from optimize import objective as ob  # noqa: E402
 from sepjax import batch, xla_cpu  # noqa: E402
 from sepjax.case import prepare  # noqa: E402
 from sepjax.config import Config  # noqa: E402
-from sepjax.integrate import compiled_rollout, initial_state, simulate  # noqa: E402
+from sepjax.integrate import compiled_rollout, initial_state, rollout, simulate  # noqa: E402
 from sepjax.metrics import DEFAULT_TEMPERATURE  # noqa: E402
 
 
@@ -101,8 +101,9 @@ def one_case(name):
     print(peak_rss_mb())
 
 
-def rss(name):
-    out = subprocess.run([sys.executable, __file__, "--only", name], capture_output=True,
+def rss(name, xla_default=False):
+    flags = ["--xla-default"] if xla_default else []
+    out = subprocess.run([sys.executable, __file__, "--only", name, *flags], capture_output=True,
                          text=True, check=True).stdout  # fmt: skip
     return float(out.split()[-1])
 
@@ -192,7 +193,7 @@ def main():
                     help="XLA's default path instead of the commands' (sepjax.xla_cpu)")  # fmt: skip
     a = ap.parse_args()
     if not a.xla_default:
-        xla_cpu.configure()  # before the first computation; the --only children inherit it
+        xla_cpu.configure()  # before the first computation (the --only children get the flag)
     if a.only:
         return one_case(a.only)
     rep = 1 if a.quick else 5
@@ -225,8 +226,11 @@ def main():
     # samples every 2.5 ms against the reference's every 1 ms: compare every 5 ms
     res["forward_dt2.5e-4_error_q"] = q_error(simulate(pc).trajectory.y[::2], ref[::5])
     res["kernels_per_vector_field"] = kernels_per_vector_field(p)
+    # counted on the select form (both stages at every stage, as batches and gradients
+    # run it): simulate's branching form keeps its RK4 stages in the cond's branches
+    select_form = jax.jit(lambda q, t: rollout(q, temperature=t))
     res["step_body_instructions"], res["step_body_kernels"] = step_body_size(
-        compiled_rollout.lower(p, tau).compile().as_text()
+        select_form.lower(p, tau).compile().as_text()
     )
     print(f"sepjax forward: compile {res['compile_s']:.2f} s, smooth {res['forward_s']:.3f} s, "
           f"hard {res['forward_hard_s']:.3f} s, error {res['forward_error_q']:.2e}")  # fmt: skip
@@ -328,7 +332,7 @@ def main():
     res["batch_peak_rss_mb"] = peak_rss_mb()
 
     for name in CASES:
-        res[f"{name}_peak_rss_mb"] = rss(name)
+        res[f"{name}_peak_rss_mb"] = rss(name, a.xla_default)
 
     table(res)
     if a.json:

@@ -6,7 +6,7 @@ Screens the free parameters' box of a targets file (default
 calibration/paper.toml, the plausible ranges of MODEL.md §12) with N Sobol
 points, in hard contact on the file's ``search`` case, at n = 20 and
 k_e = 2.5e5 N/m (the Table 3 row the calibration fits). For each point it
-checks the left wall's pattern (bottom mean ≤ 0.6 mm < middle < top) and the
+checks the left wall's pattern (bottom mean ≤ 0.6 mm, and bottom < middle < top) and the
 right wall's (middle the largest), and prints how many points meet each, how
 many meet both, and where in the box each kind lies (mean unit coordinate
 of every free key, 0 = its low bound, 1 = its high bound).
@@ -55,7 +55,7 @@ def main(argv=None):
     right_ok = (right[1] > right[0]) & (right[1] > right[2])
 
     print(f"{args.points} points of {args.targets}'s box, hard contact, its search case, {CASE}")
-    print(f"  left pattern (bottom <= 0.6 mm < middle < top): {left_ok.sum()}")
+    print(f"  left pattern (bottom <= 0.6 mm, bottom < middle < top): {left_ok.sum()}")
     print(f"  right pattern (middle the largest):             {right_ok.sum()}")
     print(f"  both:                                           {(left_ok & right_ok).sum()}")
     if right_ok.any():

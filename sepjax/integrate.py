@@ -49,10 +49,15 @@ class Result(NamedTuple):
 def rk4_step(f, t, y, dt, args):
     """One classical RK4 step; returns (y_next, aux of the first stage)."""
     k1, aux = f(t, y, args)
-    k2, _ = f(t + 0.5 * dt, y + 0.5 * dt * k1, args)
-    k3, _ = f(t + 0.5 * dt, y + 0.5 * dt * k2, args)
-    k4, _ = f(t + dt, y + dt * k3, args)
-    return y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), aux
+    return _rk4(lambda t, y, a: f(t, y, a)[0], t, y, dt, args, k1), aux
+
+
+def _rk4(f, t, y, dt, args, k1):
+    """One classical RK4 step from ``k1 = f(t, y, args)``, given."""
+    k2 = f(t + 0.5 * dt, y + 0.5 * dt * k1, args)
+    k3 = f(t + 0.5 * dt, y + 0.5 * dt * k2, args)
+    k4 = f(t + dt, y + dt * k3, args)
+    return y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
 def initial_state(params):
@@ -83,14 +88,6 @@ def switches_at(k, y, latched, params) -> Switches:
     return Switches(locked, thrust, latched | (~locked & (tail >= params.tube.length)))
 
 
-def _rk4(f, t, y, dt, args, k1):
-    """One classical RK4 step from ``k1 = f(t, y, args)``, given."""
-    k2 = f(t + 0.5 * dt, y + 0.5 * dt * k1, args)
-    k3 = f(t + 0.5 * dt, y + 0.5 * dt * k2, args)
-    k4 = f(t + dt, y + dt * k3, args)
-    return y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
 # Each vector field as one traced function: an RK4 step calls it four times (the
 # sample once more), and jit's trace cache then traces it once per program (XLA
 # inlines the calls, so the compiled step is the same). ``_field`` computes both
@@ -116,8 +113,9 @@ def _step(carry: Carry, params, temperature, branch: bool):
     args = (params, sw)
     if branch:
         # Only the step's own stage: a locked step integrates the composite body
-        # alone, a free one skips it. A single run only: under vmap the cond
-        # computes both branches and was measured slower than the select form.
+        # alone, a free one skips it. Where the predicate is batched (a vmap over
+        # parameter sets, as in ``batch``) the cond computes both branches, and
+        # measured 4–13 % slower there than the select form.
         inter = _contact(carry.y, args)  # the metrics' Aux and the first stage's loads
         y_next = jax.lax.cond(
             sw.locked,
@@ -162,7 +160,7 @@ def _start(params, y0) -> Carry:
 
 
 @functools.partial(jax.checkpoint, static_argnums=(3,))
-def _block(carry: Carry, params, temperature, branch: bool = False) -> Carry:
+def _block(carry: Carry, params, temperature, branch: bool) -> Carry:
     """``sim.save_every`` steps from ``carry``: one scan, so the compiled program
     holds one copy of the RK4 step (it dominates the compile time)."""
 
@@ -200,9 +198,9 @@ def rollout(params, y0=None, *, temperature=None, branch: bool = False) -> Resul
     saved sample rather than every RK4 stage of every step.
 
     With ``branch`` each step evaluates only its own stage's equations (a
-    ``lax.cond``), which makes a single run about 15 % faster; vmapped, the cond
-    computes both stages anyway and the default select form is the faster.
-    The results agree to rounding.
+    ``lax.cond``): ``simulate`` ran 4–25 % faster with it (benchmarks/RESULTS.md).
+    Vmapped over parameter sets, the cond computes both stages anyway, and the
+    default select form is the faster there. The results agree to rounding.
     """
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
@@ -213,7 +211,8 @@ def rollout(params, y0=None, *, temperature=None, branch: bool = False) -> Resul
 
 @jax.jit
 def compiled_rollout(params, temperature) -> Result:
-    """``rollout`` jitted whole, one scan (``simulate`` runs the same in segments)."""
+    """``rollout(…, branch=True)`` jitted whole, one scan (``simulate`` runs the same
+    in segments)."""
     return rollout(params, temperature=temperature, branch=True)
 
 

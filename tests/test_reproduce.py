@@ -52,8 +52,8 @@ def test_calibrated_sets_show_the_papers_trade_off(config, tmp_path):
     strikes; trim within 1 % of Table 2; left compression grows to the top.
     Both keep the bottom-left gaskets within 0.1 mm of the preload. The
     defaults have 4 of the six n = 20 cells within ±30 %, but the right wall
-    does not peak in the middle: none of 2 048 parameter sets screened inside
-    the plausible ranges has both wall patterns (MODEL.md §12,
+    does not peak in the middle: in two screens of 1 024 parameter sets inside
+    the plausible ranges none has both wall patterns (MODEL.md §12,
     calibration/orderings.py);
     paper_match has that peak and 5 or more cells within ±30 % (all within
     ±50 %).
