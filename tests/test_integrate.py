@@ -125,20 +125,18 @@ def test_another_run_length_reuses_simulates_programs_and_ends_where_it_should()
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y)[:601])
 
 
-def test_a_branching_step_gives_the_select_forms_results():
+def test_a_branching_step_gives_the_select_forms_results(short_params):
     """``simulate`` runs only each step's own stage (``branch``); the select form,
-    which batches run, computes both and selects. Both agree to 1e-12 of each
-    state's range, on the default case (smooth) and on 12 gaskets in hard contact."""
+    which batches run, computes both and selects. On the short smooth case, whose
+    run holds all three stages, both agree to 1e-12 of each state's range (hard
+    contact: test_batch compares a vmapped batch with ``simulate`` to 1e-12)."""
+    p = short_params
     tau = tuple(jnp.asarray(v) for v in mx.DEFAULT_TEMPERATURE)
-    for p in (make_params("sim.duration=1.0"),
-              make_params('sim.contact="hard"', "gaskets.count=12", "sim.duration=1.0")):  # fmt: skip
-        sel = jax.jit(lambda q: integrate.rollout(q, temperature=tau))(p)
-        br = integrate.simulate(p)
-        assert int(br.trajectory.stage[0]) == 1 and int(br.trajectory.stage[-1]) == 3
-        y_sel, y_br = np.asarray(sel.trajectory.y), np.asarray(br.trajectory.y)
-        scale = np.maximum(np.ptp(y_sel, axis=0), 1e-3 * np.max(np.abs(y_sel), axis=0)) + 1e-300
-        assert np.max(np.abs(y_sel - y_br) / scale) < 1e-12
-        for a, b in zip(
-            jax.tree_util.tree_leaves(sel.metrics), jax.tree_util.tree_leaves(br.metrics)
-        ):
-            np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, atol=1e-15)
+    sel = jax.jit(lambda q: integrate.rollout(q, temperature=tau))(p)
+    br = integrate.simulate(p)
+    assert int(br.trajectory.stage[0]) == 1 and int(br.trajectory.stage[-1]) == 3
+    y_sel, y_br = np.asarray(sel.trajectory.y), np.asarray(br.trajectory.y)
+    scale = np.maximum(np.ptp(y_sel, axis=0), 1e-3 * np.max(np.abs(y_sel), axis=0)) + 1e-300
+    assert np.max(np.abs(y_sel - y_br) / scale) < 1e-12
+    for a, b in zip(jax.tree_util.tree_leaves(sel.metrics), jax.tree_util.tree_leaves(br.metrics)):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, atol=1e-15)
