@@ -170,7 +170,7 @@ def _block(carry: Carry, params, temperature, branch: bool) -> Carry:
     return jax.lax.scan(one, carry, None, params.sim.save_every)[0]
 
 
-def _advance(carry: Carry, params, temperature, n_chunks: int, branch: bool = False):
+def _advance(carry: Carry, params, temperature, n_chunks: int, branch: bool):
     """``n_chunks`` blocks of ``sim.save_every`` steps: (carry, their n_chunks samples)."""
 
     def chunk(carry, _):
