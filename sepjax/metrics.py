@@ -84,6 +84,14 @@ class Metrics(NamedTuple):
 DEFAULT_TEMPERATURE = (1e-4, 100.0)
 
 
+def _peak(x):
+    """max(x) whose derivative is the largest element's. ``jnp.max``'s JVP finds that
+    element by comparing x with the maximum for equality, and XLA may round the two
+    copies differently once it fuses them: measured, ∂(peak gasket force) came out
+    NaN with 20 gasket slots and right with 40. A gather by index compares nothing."""
+    return x[jnp.argmax(x)]
+
+
 class Acc(NamedTuple):
     m: Metrics
     prev_force_right: jnp.ndarray
@@ -142,7 +150,7 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
 
     f_l, f_r = jnp.sum(aux.force_left), jnp.sum(aux.force_right)
     load = jnp.maximum(f_l, f_r)
-    single = jnp.maximum(jnp.max(aux.force_left), jnp.max(aux.force_right))
+    single = jnp.maximum(_peak(aux.force_left), _peak(aux.force_right))
 
     def smax(old, new):
         return jnp.where(stage2, jnp.maximum(old, new), old)
