@@ -46,7 +46,7 @@ from sepjax.cli import (
 from sepjax.config import Config, ConfigError, as_run
 from sepjax.files import write_json, write_text
 from sepjax.keys import must
-from sepjax.params import derive
+from sepjax.params import derive, exact_slots, with_slots
 
 PAPER_STIFFNESS = (2.5e5, 5e5, 1e6)  # §4.2, n = 20
 
@@ -333,6 +333,8 @@ def _finish(out, s, setup, state, interrupted, *, plots=True, write=True):
         r = results[0]
         d = r["design"]
         params = dz.apply(setup.hard, dz.Design(d["stiffness"], float(d["count"]), d["spacing"]))
+        # the design's own gaskets, not the optimiser's padded slots
+        params = with_slots(params, exact_slots(params.gaskets.count))
         store.write_toml(out / "best.toml", as_run(params))
         write_json(out / "result.json", r)
         print(f"best integer design: k_e = {d['stiffness']:.6g} N/m, n = {d['count']}, "

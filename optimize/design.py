@@ -20,8 +20,25 @@ import numpy as np
 
 from sepjax._pytree import pytree_dataclass
 from sepjax.keys import check
+from sepjax.params import with_slots
 
 NAMES = ("stiffness", "count", "spacing")
+
+# The gasket slots of the optimiser's programs: a design's count varies up to the
+# count bound, so every count needs its slot (the config's gaskets.max_count where
+# larger). A config's exact count alone would build only its own slots.
+SLOTS = 40
+
+
+def slots(params) -> int:
+    """The optimiser's slot count for ``params``: max(gaskets.max_count, SLOTS)."""
+    return max(int(params.gaskets.max_count), SLOTS)
+
+
+def padded(params):
+    """``params`` built for ``slots(params)`` gasket slots (the padded ones weigh 0)."""
+    n = slots(params)
+    return params if params.gaskets.max_count == n else with_slots(params, n)
 
 
 @pytree_dataclass
@@ -49,7 +66,7 @@ class Bounds:
     stiffness_min: float = 5e4
     stiffness_max: float = 5e6
     count_min: float = 2.0
-    count_max: float = 40.0
+    count_max: float = float(SLOTS)
     spacing_min: float = 0.05
 
     def __post_init__(self):
@@ -66,12 +83,13 @@ class Bounds:
 
     @classmethod
     def for_params(cls, params, **kw) -> Bounds:
-        """Default bounds of the issue for this tube: n ≤ N_max and Δl_min = 0.05 m."""
+        """Default bounds of the issue for this tube: n ≤ the optimiser's slots
+        (``slots``) and Δl_min = 0.05 m."""
         g, length = params.gaskets, float(params.tube.length)
         spacing_min = kw.pop("spacing_min", 0.05)
         # The largest count whose minimum spacing still fits in the tube.
         fit = 1 + np.floor((length - float(g.first)) / spacing_min + 1e-9)
-        count_max = kw.pop("count_max", float(min(g.max_count, fit)))
+        count_max = kw.pop("count_max", float(min(slots(params), fit)))
         return cls(first=float(g.first), tube_length=length, count_max=count_max,
                    spacing_min=spacing_min, **kw)  # fmt: skip
 

@@ -65,6 +65,7 @@ def prepare(base, weights, *, temperature=ob.DEFAULT_TEMPERATURE, refs=None):
     ``refs`` = (P₀ smooth, F₀ smooth, P₀ hard, F₀ hard, τ_P, τ_F, search steps)
     skips the baseline rollouts (used on resume so the objective is bit-identical).
     """
+    base = dz.padded(base)
     hard = ob.with_mode(base, "hard")
     smooth = ob.with_mode(base, "smooth", relaxed_count=False)
     if refs is None:

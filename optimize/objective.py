@@ -63,9 +63,11 @@ class Terms(NamedTuple):
 
 def with_mode(params, contact: str, relaxed_count: bool | None = None):
     """``contact`` ("smooth" or "hard") with exact 0/1 slots or the relaxed count
-    (MODEL.md §8); the relaxed count by default in smooth mode (∂J/∂n exists)."""
+    (MODEL.md §8); the relaxed count by default in smooth mode (∂J/∂n exists).
+    Built for the optimiser's gasket slots (``design.padded``)."""
     smooth = contact == "smooth"
     relaxed = smooth if relaxed_count is None else relaxed_count
+    params = dz.padded(params)
     g = params.gaskets.replace(relaxed=relaxed)
     return params.replace(gaskets=g, sim=params.sim.replace(contact=contact))
 

@@ -114,6 +114,7 @@ def _build(cfg, base, sig, rows: dict, factor, block: int | None = None) -> Cond
     """Conditions from drawn or chosen ``rows`` {key: (M,)}, applied in blocks of
     ``block`` rows (one compiled program for samples of any size); the design sets Δl,
     so the gasket spacing is not derived again."""
+    base = dz.padded(base)  # the sections replace the optimiser's (padded) ones
     derived = tuple(k for k in cfg.derived_keys if k != "gaskets.spacing")
     m = len(next(iter(rows.values()))) if rows else len(factor)
     if not sig:  # nothing but the gasket tolerance changes: the base as it is
@@ -147,7 +148,7 @@ def conditions(cfg, unc: un.Uncertainty, base, samples: int, seed: int,
                 )
             continue
         sig.append((path, relative))
-    rows = un.draw(unc, base.gaskets.max_count, samples, seed)
+    rows = un.draw(unc, dz.slots(base), samples, seed)
     factor = rows.pop("gaskets.stiffness", None)
     return _build(cfg, base, tuple(sig), rows, factor, block)
 

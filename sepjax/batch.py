@@ -82,7 +82,8 @@ def stack(params_list: Sequence) -> object:
             raise ValueError(
                 f"batch: sample {i} differs from sample 0 in a static setting (sim.contact, "
                 "sim.dt/duration step count, sim.save_every, gaskets.max_count, …); run such "
-                "groups as separate batches"
+                "groups as separate batches (params.common_slots pads different gasket counts "
+                "to one slot count)"
             )
     leaves = [jax.tree_util.tree_leaves(p) for p in params_list]
     stacked = [np.stack([np.asarray(leaf[j], np.float64) for leaf in leaves])

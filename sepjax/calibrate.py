@@ -48,7 +48,7 @@ from sepjax.config import (
 )
 from sepjax.integrate import rollout
 from sepjax.keypath import KeyPath
-from sepjax.params import DERIVED, derive
+from sepjax.params import DERIVED, common_slots, derive
 from sepjax.reproduce import REGIONS, region_slices
 
 SCALARS = mx.SCALAR_OF
@@ -307,7 +307,8 @@ def _section_values(overrides: dict) -> dict:
 
 
 def case_params(cfg: Config, spec: Spec, *, search: bool, contact: str):
-    """Concrete, trimmed Params of every case, and the derived keys to recompute."""
+    """Concrete, trimmed Params of every case (built for the largest gasket count
+    among them, ``params.common_slots``), and the derived keys to recompute."""
     out, derived = [], None
     for i, case in enumerate(spec.cases):
         c = cfg.with_values(**_section_values({**(spec.search if search else {}), **case}))
@@ -322,7 +323,7 @@ def case_params(cfg: Config, spec: Spec, *, search: bool, contact: str):
                               "that the other cases derive; give it in every case or in none")  # fmt: skip
         derived = d
         out.append(p)
-    return out, derived
+    return common_slots(out), derived
 
 
 def region_masks(params_list):

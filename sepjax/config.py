@@ -17,7 +17,19 @@ import numpy as np
 
 from sepjax import __version__
 from sepjax.keys import BOOL, INT, LIST, NUM, PATH, STR, TRIM, Key, declared, must
-from sepjax.params import DERIVED, SECTIONS, UUV, Env, Gaskets, Launch, Params, Sim, Sub, Tube
+from sepjax.params import (
+    DERIVED,
+    SECTIONS,
+    UUV,
+    Env,
+    Gaskets,
+    Launch,
+    Params,
+    Sim,
+    Sub,
+    Tube,
+    exact_slots,
+)
 
 
 def _config_keys(cls) -> dict[str, Key]:
@@ -235,7 +247,9 @@ def _written(k: Key, v):
 
 
 def as_run(params) -> dict:
-    """Every key of the configuration as run, derived values and trim included."""
+    """Every key of the configuration as run, derived values and trim included;
+    ``gaskets.max_count`` only where it pads the layout (otherwise it is derived
+    again from the count, so a written config stays free to change the count)."""
     out = {"sepjax": {"version": __version__}}
     for section, table in KEYS.items():
         if section == "sepjax":
@@ -243,6 +257,8 @@ def as_run(params) -> dict:
         obj = getattr(params, section)
         values = {name: getattr(obj, name) for name in table}
         out[section] = {n: _written(table[n], v) for n, v in values.items() if v is not None}
+    if params.gaskets.max_count == exact_slots(params.gaskets.count):
+        del out["gaskets"]["max_count"]
     return out
 
 

@@ -211,13 +211,35 @@ class Tube(_Leaves):
                         "only (the paper's eq. 45)", source="assumed")  # fmt: skip
 
 
+def exact_slots(count) -> int:
+    """The slots a layout of ``count`` gaskets needs (the largest of an array): ⌈n⌉."""
+    return max(2, int(np.ceil(np.max(np.asarray(count, np.float64)) - 1e-9)))
+
+
+def with_slots(params, max_count: int):
+    """``params`` built for ``max_count`` gasket slots (≥ the count); the padded slots
+    weigh 0. Pad before drawing per-slot values (they have N_max entries)."""
+    return params.replace(gaskets=params.gaskets.replace(max_count=int(max_count)))
+
+
+def common_slots(params_list) -> list:
+    """Every ``Params`` of the list built for the largest slot count among them, so
+    layouts of different counts share one compiled batch (results change by
+    rounding only: padded slots weigh 0)."""
+    n = max(p.gaskets.max_count for p in params_list)
+    return [p if p.gaskets.max_count == n else with_slots(p, n) for p in params_list]
+
+
 @pytree_dataclass
 class Gaskets(_Leaves):
     """Gasket layout: ``max_count`` slots at x_i = first + (i−1) spacing [m].
 
     ``count`` is data (a float): integer counts weight slots 1 for i ≤ n and
     0 beyond; with ``relaxed`` the weights are σ((n + ½ − i)/count_width)
-    (MODEL.md §8). Stiffness k_e [N/m], preload δ0 [m].
+    (MODEL.md §8). ``max_count`` defaults to ⌈n⌉, so an integer count builds
+    the program for exactly its gaskets; batches over counts and the relaxed
+    count pad (``common_slots``, ``with_slots``). Stiffness k_e [N/m], preload
+    δ0 [m].
     """
 
     SECTION = "gaskets"
@@ -237,10 +259,20 @@ class Gaskets(_Leaves):
                          source="paper, §4.2", symbol="δ0")  # fmt: skip
     count_width: float = key(0.25, range=POSITIVE, config=False,
                              doc="width of the relaxed count's slot weights")  # fmt: skip
-    max_count: int = key(40, kind=INT, static=True, doc="slots every layout is padded to, so "
-                         "one compiled program serves every count", source="—", symbol="N_max")  # fmt: skip
+    max_count: int | None = key(None, kind=INT, static=True, doc="gasket slots the program is "
+                                "built for; larger pads a layout, so one compiled program serves "
+                                "several counts", source="—", symbol="N_max",
+                                derived="⌈count⌉, exactly the layout's gaskets (the largest count "
+                                "of a batch; the optimiser pads to its count bound)")  # fmt: skip
     relaxed: bool = key(False, kind=BOOL, static=True, config=False,
                         doc="smooth slot weights for a fractional count")  # fmt: skip
+
+    def __post_init__(self):
+        if self.max_count is None:
+            check("gaskets.count", self.count, _is_concrete(self.count),
+                  "a concrete value where gaskets.max_count is derived from it")  # fmt: skip
+            object.__setattr__(self, "max_count", exact_slots(self.count))
+        super().__post_init__()
 
     def checks(self):
         check("gaskets.max_count", self.max_count,

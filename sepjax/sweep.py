@@ -22,6 +22,7 @@ from sepjax import metrics as mx
 from sepjax.case import prepare
 from sepjax.config import Config, ConfigError, parse_override
 from sepjax.files import write_text
+from sepjax.params import common_slots
 
 METRIC_KEYS = mx.SCALARS
 DISTRIBUTIONS = ("uniform", "normal")
@@ -79,7 +80,9 @@ def sample_points(varies, n: int, seed: int) -> list[dict]:
 
 
 def build(cfg: Config, points: list[dict], *, contact: str | None = None):
-    """Params for every point (trim per point); ConfigError names the point."""
+    """Params for every point (trim per point), all built for the largest gasket
+    count among them (``params.common_slots``: a sweep over counts is one batch);
+    ConfigError names the point."""
     out = []
     for i, point in enumerate(points):
         sections: dict = {}
@@ -95,7 +98,7 @@ def build(cfg: Config, points: list[dict], *, contact: str | None = None):
         except ConfigError as e:
             raise ConfigError(f"point {i} ({_fmt(point)}): {e}") from None
         out.append(params)
-    return out
+    return common_slots(out)
 
 
 def _fmt(point):

@@ -12,14 +12,16 @@ from conftest import SHORT, make_params
 
 from sepjax import batch, integrate
 from sepjax import metrics as mx
+from sepjax.params import common_slots
 
 
 @pytest.fixture(scope="module")
 def family():
     ks = (2.5e5, 5e5, 1e6)
-    ns = (10, 20, 40)
-    return [make_params(*SHORT, 'sim.contact="hard"', f"gaskets.stiffness={k}",
-                        f"gaskets.count={n}") for k, n in zip(ks, ns)]  # fmt: skip
+    ns = (10, 15, 20)
+    # three counts in one batch: every layout built for the 20 slots of the largest
+    return common_slots([make_params(*SHORT, 'sim.contact="hard"', f"gaskets.stiffness={k}",
+                                     f"gaskets.count={n}") for k, n in zip(ks, ns)])  # fmt: skip
 
 
 def test_a_batch_equals_a_loop_of_single_runs(family):

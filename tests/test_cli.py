@@ -125,8 +125,9 @@ def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
 def test_a_wall_strike_is_a_failed_separation_exit_4_and_flagged_invalid(tmp_path, capsys):
     """Two soft gaskets at the bottom cannot hold the sub-vehicle off the wall."""
     out = tmp_path / "strike"
+    # 20 slots, as the other short runs here: their compiled programs serve this one
     args = ["--set", "gaskets.count=2", "--set", "gaskets.stiffness=5e4", "--set",
-            "gaskets.spacing=0.05", "--no-plots"]  # fmt: skip
+            "gaskets.spacing=0.05", "--set", "gaskets.max_count=20", "--no-plots"]  # fmt: skip
     assert cli.main(["simulate", "--out", str(out), *SHORT, *args]) == cli.EXIT_FAILED == 4
     s = json.loads((out / "summary.json").read_text())
     assert s["valid"] is False and s["status"] == "strike"

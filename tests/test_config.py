@@ -28,7 +28,7 @@ def error(*overrides, text=None):
         ("uuv.mass=-5", "uuv.mass = -5.0: must be > 0 kg"),
         ("gaskets.stiffness=0", "gaskets.stiffness = 0.0: must be > 0 N/m"),
         ("gaskets.count=1", "gaskets.count = 1.0: must be >= 2"),
-        ("gaskets.count=41", "gaskets.count = 41.0: must be <= gaskets.max_count = 40"),
+        ("gaskets.max_count=10", "gaskets.count = 20.0: must be <= gaskets.max_count = 10"),
         ("gaskets.spacing=0.3", "every gasket sits inside the tube"),
         ("sub.radius=0.33", "sub.radius = 0.33: must be < tube.radius = 0.324642 m"),
         ('uuv.mass="heavy"', "uuv.mass = 'heavy': must be a number"),
@@ -111,9 +111,12 @@ def test_schema_validation_and_as_run_come_from_one_declaration_per_key():
         extra = set(SCHEMA[section]) - set(config_fields)
         assert extra == set(getattr(cls, "EXTRA_KEYS", {}))
     written = as_run(prepare(Config.load(None))[0])
+    # every key but the table path, and the slot count where it is the count's own
     assert {s: set(t) for s, t in written.items()} == {
-        s: set(t) - {"normal_coefficient_table"} for s, t in SCHEMA.items()
+        s: set(t) - {"normal_coefficient_table", "max_count"} for s, t in SCHEMA.items()
     }
+    padded = as_run(prepare(Config.load(None, ["gaskets.max_count=40"]))[0])
+    assert padded["gaskets"]["max_count"] == 40
     # a range declared once gives the message
     k = KEYS["uuv"]["pitch"]
     assert error("uuv.pitch=95") == f"uuv.pitch = 95.0: must be {k.range.describe(k.unit)}"

@@ -5,6 +5,7 @@ import numpy as np
 from conftest import make_params
 
 from sepjax import geometry as geo
+from sepjax.params import with_slots
 
 
 def test_centred_sub_vehicle_compresses_every_gasket_by_the_preload():
@@ -35,6 +36,8 @@ def test_compression_is_the_overlap_of_the_tilted_cylinder_with_the_gasket_tip()
 
 def test_plain_layout_weights_are_exact_and_relaxed_ones_tend_to_them():
     p = make_params("gaskets.count=7")
+    np.testing.assert_array_equal(geo.slot_weights(p.gaskets), np.ones(7))  # exactly its slots
+    p = with_slots(p, 40)
     w = np.asarray(geo.slot_weights(p.gaskets))
     np.testing.assert_array_equal(w, (np.arange(1, 41) <= 7).astype(float))
     relaxed = p.gaskets.replace(relaxed=True, count_width=0.01)

@@ -3,11 +3,12 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-from conftest import make_params
+from conftest import SHORT, make_params
 
 from sepjax import integrate
 from sepjax import metrics as mx
 from sepjax.dynamics import Switches, vector_field_aux
+from sepjax.params import with_slots
 
 
 def _window(params, y0, dt, t_span):
@@ -140,3 +141,27 @@ def test_a_branching_step_gives_the_select_forms_results(short_params):
     assert np.max(np.abs(y_sel - y_br) / scale) < 1e-12
     for a, b in zip(jax.tree_util.tree_leaves(sel.metrics), jax.tree_util.tree_leaves(br.metrics)):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, atol=1e-15)
+
+
+def test_exact_slots_give_the_padded_layouts_results():
+    """An integer count builds the program for exactly its gaskets (20 slots by
+    default, not the 40 every layout was padded to before): on the default case
+    and a stiffer, more preloaded one with all three stages, in both contact
+    modes, every state stays within 1e-12 of its range of the padded run's and
+    every metric within 1e-12 (the per-slot ones on the real slots)."""
+    cases = [make_params("sim.duration=0.6"),
+             make_params(*SHORT, "gaskets.stiffness=1e6", "gaskets.preload=1e-3")]  # fmt: skip
+    for base in cases:
+        for mode in ("smooth", "hard"):
+            p = base.replace(sim=base.sim.replace(contact=mode))
+            assert p.gaskets.max_count == int(p.gaskets.count) == 20
+            exact, padded = integrate.simulate(p), integrate.simulate(with_slots(p, 40))
+            y_e, y_p = np.asarray(exact.trajectory.y), np.asarray(padded.trajectory.y)
+            scale = np.maximum(np.ptp(y_p, axis=0), 1e-3 * np.max(np.abs(y_p), axis=0)) + 1e-300
+            assert np.max(np.abs(y_e - y_p) / scale) < 1e-12, (mode, base.gaskets.stiffness)
+            assert exact.trajectory.compression_left.shape[1] == 20
+            for a, b in zip(exact.metrics, padded.metrics):
+                a, b = np.asarray(a), np.asarray(b)
+                b = b[..., :20] if b.ndim and b.shape[-1] == 40 else b
+                big = np.max(np.abs(b), initial=0.0, where=np.isfinite(b))
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * big)

@@ -30,7 +30,7 @@ def test_validation_runs_at_construction_not_on_tracers():
 def test_gasket_count_is_data_under_vmap():
     from sepjax.geometry import slot_weights
 
-    g = Params().gaskets
+    g = Params().gaskets.replace(max_count=40)
     sums = jax.vmap(lambda n: jnp.sum(slot_weights(g.replace(count=n))))(
         jnp.array([5.0, 20.0, 40.0])
     )

@@ -76,6 +76,7 @@ def test_sampled_j_equals_configs_built_one_by_one_and_cvar_is_their_worst_tenth
     own = []
     for v in np.asarray(c.sections["uuv"].speed):
         p, _ = prepare(cfg.with_values(uuv={"speed": float(v)}, sim={"contact": "hard"}))
+        p = dz.padded(p)  # the optimiser's slots: the programs of setup.hard
         own.append(float(ob.evaluate(dz.of_params(p), p, obj).objective))
     np.testing.assert_allclose(np.asarray(t.objective)[0], own, rtol=1e-9)
     top = np.sort(own)[::-1]  # (1 − 0.9)·8 = 0.8 of the worst value
