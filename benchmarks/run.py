@@ -226,8 +226,8 @@ def main():
     # samples every 2.5 ms against the reference's every 1 ms: compare every 5 ms
     res["forward_dt2.5e-4_error_q"] = q_error(simulate(pc).trajectory.y[::2], ref[::5])
     res["kernels_per_vector_field"] = kernels_per_vector_field(p)
-    # counted on the select form (both stages at every stage, as batches and gradients
-    # run it): simulate's branching form keeps its RK4 stages in the cond's branches
+    # counted on the select form (both stages at every stage, as batches run it):
+    # the branching form keeps its RK4 stages in the cond's branches
     select_form = jax.jit(lambda q, t: rollout(q, temperature=t))
     res["step_body_instructions"], res["step_body_kernels"] = step_body_size(
         select_form.lower(p, tau).compile().as_text()
@@ -249,9 +249,20 @@ def main():
     t0 = time.perf_counter()
     grad_c = ob.value_and_grad_jit.lower(d, sm, obj).compile()
     res["grad_compile_s"] = time.perf_counter() - t0
-    # the same step body under forward mode, 3 tangents
+    # the same step body under forward mode, 3 tangents, counted on the select form
+    # too (the objective branches, and keeps its RK4 stages in the cond's branches)
+
+    def grad_select(d, params, o):  # objective.value_and_grad on the select form
+        def f(x):
+            dx = dz.Design(*x)
+            q = dz.apply(params, dx)
+            t = ob.score(rollout(q, temperature=o.temperature).metrics, dx, q, o)
+            return t.objective, t
+
+        return jax.jacfwd(f, has_aux=True)(jnp.stack([d.stiffness, d.count, d.spacing]))
+
     res["step_body_instructions_jvp"], res["step_body_kernels_jvp"] = step_body_size(
-        grad_c.as_text()
+        jax.jit(grad_select).lower(d, sm, obj).compile().as_text()
     )
     print(f"RK4 step body: {res['step_body_instructions']} instructions, "
           f"{res['step_body_kernels']} kernels; with 3 tangents "
