@@ -6,8 +6,9 @@ One XLA device, the default case under ``benchmarks.peers.PEER_CASE`` (the
 equations the numba loop has) cut to 1.0 s (10 000 RK4 steps, past the exit), through
 ``sepjax.batch.evaluate`` on the commands' XLA:CPU path (``sepjax.xla_cpu``;
 a batch stays on XLA's per-kernel path there). For hard and smooth contact:
-chunks of 8, 32 and 128 samples with the default 40 gasket slots, and a chunk
-of 128 with exactly the 20 real slots (``gaskets.max_count = 20``). Each
+chunks of 8, 32 and 128 samples with 40 gasket slots (every layout's padding
+until exact slots), and a chunk of 128 with exactly the 20 real slots (the
+default since). Each
 variant is compiled first, then timed in alternating rounds (the best of two
 calls per round, the median over rounds). A straight line through the
 40-slot chunks of 32 and 128 (a chunk of 8 may fall under the small-loop

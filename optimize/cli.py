@@ -504,7 +504,8 @@ def _robust(a, write: bool = True) -> int:
                        "robust_design": ev[0], "nominal_optimum": ev[1],
                        "p90_J_margin": _margin(ev, "p90"), "mean_J_margin": _margin(ev, "mean")},
     }  # fmt: skip
-    store.write_toml(out / "best.toml", as_run(params) | {"uncertainty": cfg.values["uncertainty"]})
+    own = with_slots(params, exact_slots(n))  # the design's own gaskets, not the padding
+    store.write_toml(out / "best.toml", as_run(own) | {"uncertainty": cfg.values["uncertainty"]})
     write_json(out / "result.json", result)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

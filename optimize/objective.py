@@ -81,14 +81,9 @@ def penalty(m: Metrics, d: dz.Design, params):
 
 
 def terms(d: dz.Design, params, obj: Objective) -> Terms:
-    """J and its parts for design ``d`` on ``params`` (pure; jit/vmap/jacfwd it).
-
-    Each step runs only its own stage (``rollout(branch=True)``): ``jax.jacfwd``
-    and the vmaps over designs and weights leave the stage predicate unbatched, so
-    the branch stays a branch (vmapped over parameter sets it would compute both).
-    """
+    """J and its parts for design ``d`` on ``params`` (pure; jit/vmap/jacfwd it)."""
     p = dz.apply(params, d)
-    return score(rollout(p, temperature=obj.temperature, branch=True).metrics, d, p, obj)
+    return score(rollout(p, temperature=obj.temperature).metrics, d, p, obj)
 
 
 def score(m: Metrics, d: dz.Design, p, obj: Objective) -> Terms:

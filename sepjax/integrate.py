@@ -198,11 +198,9 @@ def rollout(params, y0=None, *, temperature=None, branch: bool = False) -> Resul
     saved sample rather than every RK4 stage of every step.
 
     With ``branch`` each step evaluates only its own stage's equations (a
-    ``lax.cond``): ``simulate`` ran 4–25 % faster with it, and the optimiser's
-    forward-mode gradient, where the stage predicate stays unbatched, about 17 %
-    (benchmarks/RESULTS.md). Vmapped over parameter sets the cond computes both
-    stages anyway, and the default select form is the faster there (``batch``,
-    calibration, robust conditions). The results agree to rounding.
+    ``lax.cond``): ``simulate`` ran 4–25 % faster with it (benchmarks/RESULTS.md).
+    Vmapped over parameter sets, the cond computes both stages anyway, and the
+    default select form is the faster there. The results agree to rounding.
     """
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature

@@ -237,8 +237,8 @@ class Gaskets(_Leaves):
     ``count`` is data (a float): integer counts weight slots 1 for i ≤ n and
     0 beyond; with ``relaxed`` the weights are σ((n + ½ − i)/count_width)
     (MODEL.md §8). ``max_count`` defaults to ⌈n⌉, so an integer count builds
-    the program for exactly its gaskets; batches over counts and the relaxed
-    count pad (``common_slots``, ``with_slots``). Stiffness k_e [N/m], preload
+    the program for exactly its gaskets; batches over counts pad
+    (``common_slots``, ``with_slots``), and a relaxed count needs it given. Stiffness k_e [N/m], preload
     δ0 [m].
     """
 
@@ -262,13 +262,15 @@ class Gaskets(_Leaves):
     max_count: int | None = key(None, kind=INT, static=True, doc="gasket slots the program is "
                                 "built for; larger pads a layout, so one compiled program serves "
                                 "several counts", source="—", symbol="N_max",
-                                derived="⌈count⌉, exactly the layout's gaskets (the largest count "
-                                "of a batch; the optimiser pads to its count bound)")  # fmt: skip
+                                derived="⌈count⌉, exactly the layout's gaskets (a batch over "
+                                "counts: the largest; the optimiser: at least 40)")  # fmt: skip
     relaxed: bool = key(False, kind=BOOL, static=True, config=False,
                         doc="smooth slot weights for a fractional count")  # fmt: skip
 
     def __post_init__(self):
         if self.max_count is None:
+            check("gaskets.max_count", None, not self.relaxed, "given with a relaxed count "
+                  "(its weights reach past ⌈count⌉; the optimiser pads to 40)")  # fmt: skip
             check("gaskets.count", self.count, _is_concrete(self.count),
                   "a concrete value where gaskets.max_count is derived from it")  # fmt: skip
             object.__setattr__(self, "max_count", exact_slots(self.count))

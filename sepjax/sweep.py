@@ -81,8 +81,9 @@ def sample_points(varies, n: int, seed: int) -> list[dict]:
 
 def build(cfg: Config, points: list[dict], *, contact: str | None = None):
     """Params for every point (trim per point), all built for the largest gasket
-    count among them (``params.common_slots``: a sweep over counts is one batch);
-    ConfigError names the point."""
+    count among them (``params.common_slots``: a sweep over counts is one batch)
+    unless the points set ``gaskets.max_count`` themselves; ConfigError names the
+    point."""
     out = []
     for i, point in enumerate(points):
         sections: dict = {}
@@ -98,6 +99,8 @@ def build(cfg: Config, points: list[dict], *, contact: str | None = None):
         except ConfigError as e:
             raise ConfigError(f"point {i} ({_fmt(point)}): {e}") from None
         out.append(params)
+    if any("gaskets.max_count" in point for point in points):
+        return out  # slot counts chosen per point: one batch per count
     return common_slots(out)
 
 
@@ -145,8 +148,8 @@ def run(cfg: Config, points: list[dict], out: Path, *, chunk=64, resume=False, p
         plots=True, contact=None, params_list=None, write=True) -> list[dict]:  # fmt: skip
     """Evaluate ``points`` into ``out``; returns the table of rows.
 
-    Points that differ in a static setting (``sim.contact``, the step count,
-    ``gaskets.max_count``, …) run as separate batches, one compiled program
+    Points that differ in a static setting (``sim.contact``, the step count, a
+    ``gaskets.max_count`` the points set, …) run as separate batches, one compiled program
     per group, groups in order of first appearance; ``sweep.csv`` keeps the
     points' order. ``params_list`` (from ``build``) saves building them again.
     With ``write`` False (a process other than 0 of a distributed sweep) the

@@ -6,7 +6,8 @@ import json
 import pytest
 from conftest import SHORT
 
-from sepjax import cli, plots, sweep
+from sepjax import batch, cli, plots, sweep
+from sepjax.config import Config
 
 SETS = [a for s in SHORT for a in ("--set", s)]
 
@@ -117,3 +118,11 @@ def test_bad_sweeps_get_one_line_and_exit_2(tmp_path, capsys, argv, message):
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
     assert not (tmp_path / "x").exists()  # refused before any file is written
+
+
+def test_a_grid_over_counts_is_one_batch_and_a_grid_over_slot_counts_is_not():
+    cfg = Config.load(None, list(SHORT))
+    plist = sweep.build(cfg, sweep.grid_points([("gaskets.count", [10, 20])]))
+    assert [p.gaskets.max_count for p in plist] == [20, 20] and len(batch.groups(plist)) == 1
+    plist = sweep.build(cfg, sweep.grid_points([("gaskets.max_count", [20, 30])]))
+    assert [p.gaskets.max_count for p in plist] == [20, 30] and len(batch.groups(plist)) == 2
