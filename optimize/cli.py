@@ -442,6 +442,12 @@ def _robust(a, write: bool = True) -> int:
     out = out_dir(a.out, a.force) if write else a.out
     steps, rsteps = a.steps or loop.STEPS, a.robust_steps or robust.STEPS
     setup, refs = loop.prepare(base, [a.weight], temperature=a.temperature)
+    if known is not None:
+        try:  # a design past this config's slots would lose its gaskets silently under jit
+            dz.check_inside(dz.Design(**known["design"]), setup.bounds)
+        except ValueError as e:
+            raise ConfigError(f"--nominal {a.nominal}: its design is outside this run's "
+                              f"bounds ({e})") from None  # fmt: skip
     s = _settings(a, [a.weight], refs, steps) | {
         "robust": str(measure),
         "samples": m,
