@@ -238,8 +238,8 @@ class Gaskets(_Leaves):
     0 beyond; with ``relaxed`` the weights are σ((n + ½ − i)/count_width)
     (MODEL.md §8). ``max_count`` defaults to ⌈n⌉, so an integer count builds
     the program for exactly its gaskets; batches over counts pad
-    (``common_slots``, ``with_slots``), and a relaxed count needs it given. Stiffness k_e [N/m], preload
-    δ0 [m].
+    (``common_slots``, ``with_slots``), and a relaxed count needs it given.
+    Stiffness k_e [N/m], preload δ0 [m].
     """
 
     SECTION = "gaskets"
