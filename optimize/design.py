@@ -37,8 +37,7 @@ def slots(params) -> int:
 
 def padded(params):
     """``params`` built for ``slots(params)`` gasket slots (the padded ones weigh 0)."""
-    n = slots(params)
-    return params if params.gaskets.max_count == n else with_slots(params, n)
+    return with_slots(params, slots(params))
 
 
 @pytree_dataclass

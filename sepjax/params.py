@@ -218,7 +218,10 @@ def exact_slots(count) -> int:
 
 def with_slots(params, max_count: int):
     """``params`` built for ``max_count`` gasket slots (≥ the count); the padded slots
-    weigh 0. Pad before drawing per-slot values (they have N_max entries)."""
+    weigh 0; ``params`` itself where it has them already. Pad before drawing
+    per-slot values (they have N_max entries)."""
+    if params.gaskets.max_count == max_count:
+        return params
     return params.replace(gaskets=params.gaskets.replace(max_count=int(max_count)))
 
 
@@ -227,7 +230,7 @@ def common_slots(params_list) -> list:
     layouts of different counts share one compiled batch (results change by
     rounding only: padded slots weigh 0)."""
     n = max(p.gaskets.max_count for p in params_list)
-    return [p if p.gaskets.max_count == n else with_slots(p, n) for p in params_list]
+    return [with_slots(p, n) for p in params_list]
 
 
 @pytree_dataclass
