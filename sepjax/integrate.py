@@ -282,8 +282,8 @@ def compiled_programs() -> int:
 
 def simulate(params, *, temperature=None, progress: bool = False) -> Result:
     """Compile (once per static configuration other than the run length) and run
-    ``rollout(…, branch=True)``, SEGMENT saved blocks per call; the same Result bit
-    for bit.
+    ``rollout(…, branch=True)``, SEGMENT saved blocks per call; the same Result to
+    rounding (other programs, 1e-12 relative).
 
     With ``progress`` a tqdm bar shows the steps done once the run has taken
     more than two seconds; with or without it the programs are the same.

@@ -33,6 +33,20 @@ def make_params(*overrides, **kw):
     return prepare(Config.load(None, list(overrides)), **kw)[0]
 
 
+def assert_same_program_results(a, b, err_msg=""):
+    """Results of two different compiled programs (another segment length, another
+    call pattern): equal to 1e-12 relative, each leaf's atol 1e-12 of its largest
+    finite magnitude. Bit-for-bit holds only for reruns of one program: XLA may fuse
+    the same arithmetic differently across programs, and another CPU rounds it
+    another way (seen: one ulp in a saved sample)."""
+    import numpy as np
+
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
+        x, y = np.asarray(x), np.asarray(y)
+        big = np.max(np.abs(x), initial=0.0, where=np.isfinite(x)) if x.size else 0.0
+        np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-12 * big, err_msg=err_msg)
+
+
 @pytest.fixture(scope="session")
 def hard_params():
     return make_params('sim.contact="hard"', "sim.duration=1.2")

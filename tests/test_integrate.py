@@ -3,7 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
-from conftest import SHORT, make_params
+from conftest import SHORT, assert_same_program_results, make_params
 
 from sepjax import integrate
 from sepjax import metrics as mx
@@ -99,22 +99,23 @@ def test_saved_samples_span_the_run():
     assert set(np.unique(np.asarray(tr.stage))) == {1, 2}
 
 
-def test_simulate_in_segments_is_the_whole_rollout_bit_for_bit_with_or_without_a_bar():
+def test_simulate_in_segments_is_the_whole_rollout_with_or_without_a_bar():
     p = make_params("sim.duration=0.65")  # 650 blocks: calls of integrate.SEGMENT = 500 and 150
     whole = integrate.compiled_rollout(p, tuple(jnp.asarray(v) for v in mx.DEFAULT_TEMPERATURE))
     plain = integrate.simulate(p)
     before = integrate.compiled_programs()
     shown = integrate.simulate(p, progress=True)
     assert integrate.compiled_programs() == before  # the bar adds no program
-    for x, y, z in zip(*(jax.tree_util.tree_leaves(r) for r in (whole, plain, shown))):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(z))
+    assert_same_program_results(whole, plain)  # one scan against segments: two programs
+    for x, y in zip(jax.tree_util.tree_leaves(plain), jax.tree_util.tree_leaves(shown)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))  # the same programs
 
 
 def test_another_run_length_reuses_simulates_programs_and_ends_where_it_should():
     """The run length is data: 0.6 s (600 blocks, calls of 500 and 100) and 0.627 s
     (627 blocks, the last call 127) share the programs, and the shorter run is the
-    longer one's start bit for bit."""
+    longer one's start to rounding (its last sample comes from the final-sample
+    program, the longer run's from the segment's: two programs)."""
     short = make_params("sim.duration=0.6")
     integrate.simulate(short)
     before = integrate.compiled_programs()
@@ -122,8 +123,7 @@ def test_another_run_length_reuses_simulates_programs_and_ends_where_it_should()
     b = integrate.simulate(short.replace(sim=short.sim.replace(n_steps=6270))).trajectory
     assert integrate.compiled_programs() == before
     assert a.t.shape == (601,) and b.t.shape == (628,)
-    for x, y in zip(a, b):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y)[:601])
+    assert_same_program_results(a, type(b)(*(np.asarray(y)[:601] for y in b)))
 
 
 def test_a_branching_step_gives_the_select_forms_results(short_params):
