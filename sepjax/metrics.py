@@ -31,7 +31,10 @@ SCALAR_LABELS = {
     "pitch_uuv_deg": ("UUV peak pitch change", "deg"),
     "peak_load_N": ("peak combined gasket load", "N"),
     "peak_gasket_force_N": ("peak single-gasket force", "N"),
-    "load_fluctuation_N": ("load fluctuation (right wall)", "N"),
+    "load_fluctuation_N": ("right-wall load, total variation", "N"),
+    "vibration_load_N": ("vibration load, RMS high-pass wall force (larger wall)", "N"),
+    "vibration_load_left_N": ("left-wall vibration load, RMS high-pass", "N"),
+    "vibration_load_right_N": ("right-wall vibration load, RMS high-pass", "N"),
     "exit_time_s": ("exit time", "s"),
     "exit_speed_mps": ("exit speed", "m/s"),
     "min_clearance_mm": ("minimum wall clearance", "mm"),
@@ -44,6 +47,9 @@ SCALAR_OF = {
     "peak_load_N": lambda m: m.peak_load,
     "peak_gasket_force_N": lambda m: m.peak_gasket_force,
     "load_fluctuation_N": lambda m: m.load_fluctuation,
+    "vibration_load_N": lambda m: jnp.maximum(m.vibration_left, m.vibration_right),
+    "vibration_load_left_N": lambda m: m.vibration_left,
+    "vibration_load_right_N": lambda m: m.vibration_right,
     "exit_time_s": lambda m: m.exit_time,
     "exit_speed_mps": lambda m: m.exit_speed,
     "min_clearance_mm": lambda m: 1e3 * m.min_clearance,
@@ -58,6 +64,8 @@ class Metrics(NamedTuple):
     peak_load: jnp.ndarray  # max over stage 2 of max(F_L, F_R)
     peak_gasket_force: jnp.ndarray  # max single-gasket force over stage 2
     load_fluctuation: jnp.ndarray  # total variation of F_R over stage 2
+    vibration_left: jnp.ndarray  # RMS over stage 2 of F_L's high-pass part (``vibration``)
+    vibration_right: jnp.ndarray
     max_comp_left: jnp.ndarray  # (N_max,) max active compression per slot
     max_comp_right: jnp.ndarray
     min_clearance: jnp.ndarray  # min gap sub-vehicle to wall at gaskets and lip
@@ -99,6 +107,22 @@ class Acc(NamedTuple):
     prev_tail_speed: jnp.ndarray
     lse_pitch: jnp.ndarray  # log Σ Δt exp(|η2|/τ_P) over stage-2 steps
     lse_load: jnp.ndarray
+    trend: jnp.ndarray  # (2, 2): the filter's two low-pass stages (rows) per wall (columns) [N]
+    vib_sq: jnp.ndarray  # (2,) ∫ (F − trend)² dt over stage 2 per wall [N² s]
+
+
+def vibration_filter(trend, force, gain):
+    """One step of the vibration high-pass (MODEL.md §9): two first-order high-passes
+    of time constant τ_v in cascade, H(s) = (τ_v s)²/(1 + τ_v s)². Each removes its
+    input's low-pass trend ``x += gain·(input − x)``, gain = 1 − exp(−Δt/τ_v); two
+    of them pass neither the load's level nor its slope.
+
+    trend (2, W) [N], force (W,) [N] → (new trend (2, W), high-pass part (W,) [N]).
+    """
+    x1 = trend[0] + gain * (force - trend[0])
+    r = force - x1  # first-order high-pass of F
+    x2 = trend[1] + gain * (r - trend[1])
+    return jnp.stack([x1, x2]), r - x2
 
 
 def init(params, y0) -> Acc:
@@ -111,9 +135,9 @@ def init(params, y0) -> Acc:
         exit_time=nan, exit_speed=nan, wall_time=nan, wall_side=z - 1, wall_gasket=z - 1, wall_x=nan,
         lip_time=nan, lip_side=z - 1, bottom_time=nan, return_time=nan, nonfinite_time=nan,
         last_finite_time=z, last_finite_state=y0, last_finite_stage=z + 1,
-        soft_pitch=nan, soft_load=nan, stage2_duration=z,
+        soft_pitch=nan, soft_load=nan, stage2_duration=z, vibration_left=nan, vibration_right=nan,
     )  # fmt: skip
-    return Acc(m, nan, nan, nan, z - jnp.inf, z - jnp.inf)
+    return Acc(m, nan, nan, nan, z - jnp.inf, z - jnp.inf, jnp.zeros((2, 2)), jnp.zeros(2))
 
 
 def body_gap(x_s, y_s, eta2, params, *, left: bool):
@@ -223,7 +247,14 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
         stage2, jnp.logaddexp(acc.lse_pitch, log_dt + jnp.abs(eta2) / tau_p), acc.lse_pitch
     )
     lse_f = jnp.where(stage2, jnp.logaddexp(acc.lse_load, log_dt + load / tau_f), acc.lse_load)
-    return Acc(m, prev_fr, tail, tail_speed, lse_p, lse_f)
+    # The vibration filter starts at the launch from the wall forces then, at rest:
+    # before it, its first stage follows F and its second stays 0.
+    forces = jnp.stack([f_l, f_r])
+    gain = -jnp.expm1(-params.sim.dt / params.sim.vibration_tau)
+    trend, high = vibration_filter(acc.trend, forces, gain)
+    trend = jnp.where(switches.locked, jnp.stack([forces, jnp.zeros(2)]), trend)
+    vib_sq = acc.vib_sq + jnp.where(stage2, params.sim.dt * high**2, 0.0)
+    return Acc(m, prev_fr, tail, tail_speed, lse_p, lse_f, trend, vib_sq)
 
 
 def finish(acc: Acc, temperature) -> Metrics:
@@ -239,7 +270,31 @@ def finish(acc: Acc, temperature) -> Metrics:
     log_t2 = jnp.log(jnp.where(has, m.stage2_duration, 1.0))
     soft_p = jnp.where(has, tau_p * (acc.lse_pitch - log_t2), jnp.nan)
     soft_f = jnp.where(has, tau_f * (acc.lse_load - log_t2), jnp.nan)
-    return m._replace(soft_pitch=soft_p, soft_load=soft_f)
+    t2 = jnp.where(has, m.stage2_duration, 1.0)
+    vib = jnp.where(has, jnp.sqrt(acc.vib_sq / t2), jnp.nan)
+    return m._replace(
+        soft_pitch=soft_p, soft_load=soft_f, vibration_left=vib[0], vibration_right=vib[1]
+    )
+
+
+def vibration_parts(force, stage, dt: float, tau: float):
+    """The vibration filter on saved samples (host numpy, for figures): its trend
+    F − h and high-pass part h, each (S,) [N], 0 outside stage 2. ``force`` (S,) [N],
+    ``stage`` (S,), samples ``dt`` [s] apart. At the rollout's own step it is the
+    in-rollout filter; on coarser samples, the same filter on those samples."""
+    force, stage = np.asarray(force, np.float64), np.asarray(stage)
+    gain = -np.expm1(-dt / tau)
+    x = np.zeros(2)
+    high = np.zeros_like(force)
+    for i, f in enumerate(force):
+        if stage[i] == 1:
+            x[:] = f, 0.0
+            continue
+        x[0] += gain * (f - x[0])
+        x[1] += gain * (f - x[0] - x[1])
+        high[i] = f - x[0] - x[1]
+    high = np.where(stage == 2, high, 0.0)
+    return np.where(stage == 2, force - high, 0.0), high
 
 
 def _opt(x, scale=1.0):
@@ -295,6 +350,9 @@ def summary(m: Metrics, params) -> dict:
         "peak_load_N": float(m.peak_load),
         "peak_gasket_force_N": float(m.peak_gasket_force),
         "load_fluctuation_N": float(m.load_fluctuation),
+        "vibration_load_left_N": _opt(m.vibration_left),
+        "vibration_load_right_N": _opt(m.vibration_right),
+        "vibration_load_N": _opt(np.fmax(m.vibration_left, m.vibration_right)),
         "max_compression_left_mm": [float(v) * 1e3 for v in np.asarray(m.max_comp_left)[:n]],
         "max_compression_right_mm": [float(v) * 1e3 for v in np.asarray(m.max_comp_right)[:n]],
         "exit_time_s": _opt(m.exit_time),

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sepjax import kinematics as kin  # noqa: E402
+from sepjax import metrics as mx  # noqa: E402
 from sepjax.files import save_figure  # noqa: E402
 from sepjax.plots import gasket_colours, stage_lines  # noqa: E402
 
@@ -60,6 +61,41 @@ def forces(out: Path, res, cases, idx, name):
         axs[1].plot(t[inside], fr[inside] / 1e3, label=_label(cases[i]))
     _finish_pair(fig, axs, ("combined left F_L", "combined right F_R"), "t [s]", "force [kN]",
                  out / name)  # fmt: skip
+
+
+def fig14(out: Path, res, params, cases, idx):
+    """Each wall's combined force with its vibration trend (top) and the high-pass
+    part whose RMS is the vibration load (bottom), MODEL.md §9."""
+    fig, axs = plt.subplots(2, 2, figsize=(11, 7), sharex=True, sharey="row")
+    for i in idx:
+        t, y, st, cl, cr, fl, fr = _runs(res, i)
+        inside = st == 2
+        dt = float(t[1] - t[0])
+        tau = float(params[i].sim.vibration_tau)
+        for col, f in enumerate((fl, fr)):
+            trend, high = mx.vibration_parts(f, st, dt, tau)
+            (line,) = axs[0, col].plot(t[inside], f[inside] / 1e3, lw=0.9, label=_label(cases[i]))
+            axs[0, col].plot(
+                t[inside], trend[inside] / 1e3, lw=0.8, ls="--", color=line.get_color()
+            )
+            # the legend's RMS is the run's metric, taken at every RK4 step
+            rms = float((res.metrics.vibration_left, res.metrics.vibration_right)[col][i])
+            axs[1, col].plot(t[inside], high[inside] / 1e3, lw=0.7, color=line.get_color(),
+                             label=f"{_label(cases[i])}: vibration load {rms:.3g} N")  # fmt: skip
+    for col, side in enumerate(("left F_L", "right F_R")):
+        axs[0, col].set_title(f"combined {side} (dashed: its trend)")
+        axs[1, col].set_title(
+            f"{side.split()[0]} wall: vibration part (high-pass, τ_v = {tau * 1e3:g} ms)"
+        )
+        axs[1, col].set_xlabel("t [s]")
+        for ax in axs[:, col]:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+    axs[0, 0].set_ylabel("force [kN]")
+    axs[1, 0].set_ylabel("high-pass force [kN]")
+    fig.tight_layout()
+    save_figure(fig, out / "fig14_forces.png")
+    return fig
 
 
 def _finish_pair(fig, axs, titles, xlabel, ylabel, path):
@@ -133,4 +169,4 @@ def write_all(out: Path, res, params, cases):
     motion(out, res, cases, c1, *UUV[:2], "fig11_uuv_motion.png", UUV[2])
     fig12(out, res, params, cases, c2)
     motion(out, res, cases, c2, *LATERAL[:2], "fig13_sub_lateral.png", LATERAL[2], in_tube=True)
-    forces(out, res, cases, c2, "fig14_forces.png")
+    fig14(out, res, params, cases, c2)

@@ -320,6 +320,8 @@ class Sim(_Leaves):
                                  "compression switch", source="—", symbol="ε_δ")  # fmt: skip
     eps_station: float = key(5e-3, "m", range=POSITIVE, doc="smooth-mode width of the body-end "
                              "switches", source="—", symbol="ε_ξ")  # fmt: skip
+    vibration_tau: float = key(5e-3, "s", range=POSITIVE, doc="time constant of the vibration "
+                               "load's high-pass filter (MODEL.md §9)", source="—", symbol="τ_v")  # fmt: skip
     n_steps: int = key(20000, kind=INT, static=True, config=False,
                        doc="RK4 steps: sim.duration / sim.dt")  # fmt: skip
     save_every: int = key(10, kind=INT, static=True, doc="steps between saved samples; must "

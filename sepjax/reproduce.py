@@ -122,6 +122,11 @@ def _monotone(v, increasing):
     return bool(np.all(d > 0)) if increasing else bool(np.all(d < 0))
 
 
+# How close the left wall's vibration loads at n = 10, 20, 40 must stay to their
+# mean for the paper's "the left-side curves stay close" (Fig. 14).
+LEFT_VIBRATION_SPREAD = 0.15
+
+
 def check_findings(summaries, res, params) -> list[dict]:
     """Each of the paper's findings (§4.2, §4.3, conclusions) against this run."""
     c1, c2 = [0, 1, 2], [3, 4, 5]
@@ -222,12 +227,18 @@ def check_findings(summaries, res, params) -> list[dict]:
             "numbers": f"peak |y_s|: {fmt(lateral, 'mm', c2)}; peak |η2|: {fmt(pitch, 'deg', c2)}",
         }
     )
+    vib_r = np.array([s["vibration_load_right_N"] for s in summaries], dtype=float)
+    vib_l = np.array([s["vibration_load_left_N"] for s in summaries], dtype=float)
+    left_spread = np.max(np.abs(vib_l[c2] / np.mean(vib_l[c2]) - 1.0))
     f.append(
         {
             "where": "§4.3, Fig. 14; conclusion 2",
-            "claim": "fewer gaskets make the right-side load fluctuate more",
-            "holds": _monotone(fluct[c2], False),
-            "numbers": f"total variation of F_R in the tube at n = 10, 20, 40: {fmt(fluct, 'N', c2)}",
+            "claim": "fewer gaskets make the right-side load vibrate more; the left side's stays close",
+            "holds": _monotone(vib_r[c2], False) and bool(left_spread <= LEFT_VIBRATION_SPREAD),
+            "numbers": f"vibration load (RMS high-pass, τ_v = {float(params[0].sim.vibration_tau) * 1e3:g} ms) "
+            f"at n = 10, 20, 40: right {fmt(vib_r, 'N', c2)}; left {fmt(vib_l, 'N', c2)} "
+            f"(within {left_spread:.1%} of their mean); total variation of F_R, "
+            f"which the slow load dominates: {fmt(fluct, 'N', c2)}",
         }
     )
     for x in f:

@@ -62,12 +62,15 @@ def test_rk4_fourth_order_on_a_window_without_switching():
 def test_smooth_mode_converges_to_hard_mode():
     hard = integrate.simulate(make_params('sim.contact="hard"')).metrics
     n = 20
-    ref = np.concatenate([hard.max_comp_left[:n], hard.max_comp_right[:n], [hard.pitch_sub]])
+    vib = ("vibration_left", "vibration_right")
+    ref = np.concatenate([hard.max_comp_left[:n], hard.max_comp_right[:n], [hard.pitch_sub],
+                          [getattr(hard, v) for v in vib]])  # fmt: skip
     diffs = []
     for k in range(4):
         p = make_params(f"sim.eps_compression={1e-5 / 10**k}", f"sim.eps_station={5e-3 / 10**k}")
         m = integrate.simulate(p).metrics
-        got = np.concatenate([m.max_comp_left[:n], m.max_comp_right[:n], [m.pitch_sub]])
+        got = np.concatenate([m.max_comp_left[:n], m.max_comp_right[:n], [m.pitch_sub],
+                              [getattr(m, v) for v in vib]])  # fmt: skip
         diffs.append(np.max(np.abs(got - ref) / ref))
     assert all(b < a for a, b in zip(diffs, diffs[1:])), diffs
     assert diffs[-1] < 0.01, diffs
