@@ -319,8 +319,8 @@ def distribution(values) -> dict:
 
 def evaluate(setup: loop.Setup, pair, c: Conditions, measure: Measure, size: int) -> list[dict]:
     """Two designs ``pair`` (2, 3) in hard mode on the full run under every condition of
-    ``c`` (blocks of ``size``): the distribution of J, sub-vehicle pitch [deg] and peak
-    load [N], the measure's value and the share of conditions that separate cleanly."""
+    ``c`` (blocks of ``size``): the distribution of J, sub-vehicle pitch [deg], peak
+    load [N] and vibration load [N], the measure's value and the share of conditions that separate cleanly."""
     t = full_run_block(setup, np.asarray(pair, np.float64), c, size)
     st = mx.status(t.metrics)
     values, _ = judged(t.objective, st, measure)
@@ -331,6 +331,7 @@ def evaluate(setup: loop.Setup, pair, c: Conditions, measure: Measure, size: int
             "robust_objective": float(values[i]),
             "pitch_sub_deg": distribution(np.degrees(np.asarray(t.metrics.pitch_sub)[i])),
             "peak_load_N": distribution(np.asarray(t.metrics.peak_load)[i]),
+            "vibration_load_N": distribution(np.asarray(mx.SCALAR_OF["vibration_load_N"](t.metrics))[i]),
             "valid_fraction": float(np.mean(st[i] == mx.OK)),
             "statuses": {mx.STATUS[s]: int(np.sum(st[i] == s)) for s in np.unique(st[i])},
         })  # fmt: skip

@@ -27,6 +27,7 @@ from sepjax.params import (
     Params,
     Sim,
     Sub,
+    PER_GASKET,
     Tube,
     exact_slots,
 )
@@ -109,9 +110,10 @@ def validate_tree(tree: dict) -> dict:
                 everything = [f"{s}.{k}" for s in SCHEMA for k in SCHEMA[s]]
                 hint = _suggest(key, SCHEMA[section]) or _suggest(f"{section}.{key}", everything)
                 raise ConfigError(f"unknown key {section}.{key}{hint}")
-            out.setdefault(section, {})[key] = _check_type(
-                f"{section}.{key}", SCHEMA[section][key], v
-            )
+            kind = SCHEMA[section][key]
+            if KEYS[section][key].per_gasket and isinstance(v, list):
+                kind = LIST  # one value per gasket; the count and layout checks follow in Gaskets
+            out.setdefault(section, {})[key] = _check_type(f"{section}.{key}", kind, v)
     trims = {k: out.get("uuv", {}).get(k, "trim") == "trim" for k in TRIM_KEYS}
     if len(set(trims.values())) > 1:
         raise ConfigError(
@@ -227,6 +229,9 @@ class Config:
         g = v["gaskets"]
         if "count" in g:
             g["count"] = float(g["count"])
+        for name in PER_GASKET:
+            if isinstance(g.get(name), list):
+                g[name] = tuple(g[name])
         return Params(
             env=Env(**v["env"]), uuv=UUV(**uuv), sub=Sub(**v["sub"]), tube=Tube(**v["tube"]),
             gaskets=Gaskets(relaxed=relaxed_count, **g), launch=Launch(**v["launch"]),
@@ -234,8 +239,11 @@ class Config:
         )  # fmt: skip
 
 
-def _written(k: Key, v):
-    """A parameter value as the config file holds it."""
+def _written(k: Key, v, count: int = 0):
+    """A parameter value as the config file holds it (a per-gasket list: its
+    ``count`` real gaskets)."""
+    if k.per_gasket and np.ndim(v) == 1:
+        return [float(c) for c in np.asarray(v)[:count]]
     if k.kind == LIST:
         return [float(c) for c in np.asarray(v)]
     if k.kind in (BOOL, STR, PATH):
@@ -256,9 +264,15 @@ def as_run(params) -> dict:
             continue
         obj = getattr(params, section)
         values = {name: getattr(obj, name) for name in table}
-        out[section] = {n: _written(table[n], v) for n, v in values.items() if v is not None}
+        n_real = int(round(float(params.gaskets.count)))
+        out[section] = {
+            n: _written(table[n], v, n_real) for n, v in values.items() if v is not None
+        }
     if params.gaskets.max_count == exact_slots(params.gaskets.count):
         del out["gaskets"]["max_count"]
+    if params.gaskets.positions is not None:  # the positions replace first and spacing
+        for name in ("first", "spacing"):
+            out["gaskets"].pop(name, None)
     return out
 
 

@@ -89,8 +89,9 @@ def gasket_forces(x_s, y_s, eta2, params, smooth: bool):
     eps = params.sim.eps_compression
     act_l = geo.on_body(xi_l, params, smooth) * geo.step(d_l, eps, smooth) * d_l
     act_r = geo.on_body(xi_r, params, smooth) * geo.step(d_r, eps, smooth) * d_r
-    k = g.stiffness * w_i
-    return k * act_l, k * act_r, act_l, act_r, (d_l, d_r, xi_l, xi_r, x_i)
+    k_l = g.stiffness * w_i
+    k_r = k_l if g.stiffness_right is None else g.stiffness_right * w_i
+    return k_l * act_l, k_r * act_r, act_l, act_r, (d_l, d_r, xi_l, xi_r, x_i)
 
 
 def gasket_resultant(f_l, f_r, x_s, x_i, params):

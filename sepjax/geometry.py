@@ -48,7 +48,10 @@ def clamp(x, lo, hi, width, smooth: bool):
 
 
 def slot_positions(gaskets):
-    """x_i = x_1 + (i − 1) Δl for the max_count slots, shape (N_max,) [m]."""
+    """x_i [m] of the max_count slots, shape (N_max,): ``gaskets.positions`` where
+    given, else x_1 + (i − 1) Δl."""
+    if gaskets.positions is not None:
+        return gaskets.positions
     i = jnp.arange(gaskets.max_count)
     return gaskets.first + i * gaskets.spacing
 

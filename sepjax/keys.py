@@ -102,6 +102,7 @@ class Key:
     derived: str = ""
     static: bool = False
     config: bool = True
+    per_gasket: bool = False  # a number (every gasket) or a list of one per gasket
 
 
 def key(default=dataclasses.MISSING, unit: str = "", *, doc: str, **kw):
@@ -127,6 +128,12 @@ def validate_fields(obj, section: str) -> None:
             continue
         where = f"{section}.{name}"
         a = np.asarray(v)
+        if k.per_gasket and a.ndim == 1:
+            for i, x in enumerate(a):  # one line naming the gasket
+                check(f"{where}[{i}]", x, bool(np.isfinite(x)), "a finite number")
+                if k.range is not None:
+                    check(f"{where}[{i}]", x, k.range.holds(x), k.range.describe(k.unit))
+            continue
         if k.kind == LIST:
             if k.length is not None:
                 check(where, a, a.ndim >= 1 and a.shape[-1] == k.length,

@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from sepjax import geometry as geo  # noqa: E402
 from sepjax import kinematics as kin  # noqa: E402
 from sepjax import metrics as mx  # noqa: E402
 from sepjax.files import save_figure  # noqa: E402
@@ -143,7 +144,7 @@ def fig12(out: Path, res, params, cases, idx):
     for i in idx:
         n = int(cases[i][1])
         g = params[i].gaskets
-        x = (float(g.first) + np.arange(n) * float(g.spacing)) / float(params[i].tube.length)
+        x = np.asarray(geo.slot_positions(g))[:n] / float(params[i].tube.length)
         for ax, field in zip(axs, ("max_comp_left", "max_comp_right")):
             v = np.asarray(getattr(res.metrics, field)[i])[:n] * 1e3
             ax.plot(x, v, "o-", ms=3, label=_label(cases[i]))

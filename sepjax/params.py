@@ -211,6 +211,9 @@ class Tube(_Leaves):
                         "only (the paper's eq. 45)", source="assumed")  # fmt: skip
 
 
+PER_GASKET = ("stiffness", "stiffness_right", "positions")  # Key(per_gasket=True) in Gaskets
+
+
 def exact_slots(count) -> int:
     """The slots a layout of ``count`` gaskets needs (the largest of an array): ⌈n⌉."""
     return max(2, int(np.ceil(np.max(np.asarray(count, np.float64)) - 1e-9)))
@@ -247,9 +250,17 @@ class Gaskets(_Leaves):
 
     SECTION = "gaskets"
     TITLE = "identical gaskets on both walls at x_i = first + (i − 1)·spacing"
-    stiffness: float = key(
-        5.0e5, "N/m", range=POSITIVE, doc="k_e", source="paper, §4.2", symbol="k_e"
-    )
+    stiffness: float = key(5.0e5, "N/m", range=POSITIVE, per_gasket=True, doc="k_e: one number "
+                           "for every gasket, or a list of one per gasket (bottom first; the "
+                           "left wall's where `stiffness_right` is given)", source="paper, §4.2",
+                           symbol="k_e")  # fmt: skip
+    stiffness_right: float | None = key(None, "N/m", range=POSITIVE, per_gasket=True,
+                                        doc="the right wall's k_e, a number or a list of one "
+                                        "per gasket, where it differs from the left's",
+                                        source="—", symbol="k_eR")  # fmt: skip
+    positions: float | None = key(None, "m", range=NONNEGATIVE, per_gasket=True, doc="a list of "
+                                  "one height above the tube bottom per gasket, increasing; "
+                                  "replaces `first` and `spacing`", source="—", symbol="x_i")  # fmt: skip
     count: float = key(20.0, kind=INT, range=Range(2.0), doc="n, an integer",
                        source="paper, §4.2", symbol="n")  # fmt: skip
     first: float = key(0.1, "m", range=NONNEGATIVE, doc="height of the first gasket above the "
@@ -277,6 +288,17 @@ class Gaskets(_Leaves):
             check("gaskets.count", self.count, _is_concrete(self.count),
                   "a concrete value where gaskets.max_count is derived from it")  # fmt: skip
             object.__setattr__(self, "max_count", exact_slots(self.count))
+        for name in PER_GASKET:
+            v = getattr(self, name)
+            if not isinstance(v, (list, tuple, np.ndarray)) or np.ndim(v) != 1:
+                continue
+            a = np.asarray(v, np.float64)
+            n = int(round(float(np.max(self.count))))
+            if a.size != self.max_count:  # a layout's own list, padded to the slots
+                check(f"gaskets.{name}", a, a.size == n,
+                      f"a number or a list of gaskets.count = {n} values, one per gasket")  # fmt: skip
+                a = np.concatenate([a, np.full(self.max_count - n, a[-1])])
+            object.__setattr__(self, name, a)
         super().__post_init__()
 
     def checks(self):
@@ -287,6 +309,11 @@ class Gaskets(_Leaves):
               f"<= gaskets.max_count = {self.max_count}")  # fmt: skip
         if not self.relaxed:
             check("gaskets.count", n, bool(np.all(n == np.round(n))), "an integer")
+        if self.positions is not None and np.ndim(self.positions) == 1:
+            x = np.asarray(self.positions)[: int(round(float(np.max(n))))]
+            for i in np.flatnonzero(np.diff(x) <= 0):
+                check(f"gaskets.positions[{i + 1}]", x[i + 1], False,
+                      f"> gaskets.positions[{i}] = {x[i]:g} m (heights increase, bottom first)")  # fmt: skip
 
 
 @pytree_dataclass
@@ -376,8 +403,12 @@ def stiffest_contact(params) -> tuple[float, int]:
     """
     g, s, u, t = params.gaskets, params.sub, params.uuv, params.tube
     n = int(np.ceil(np.max(g.count) - 1e-9))
-    k = float(np.max(g.stiffness)) * (SMOOTH_STIFFENING if params.sim.smooth else 1.0)
-    x = float(np.min(g.first)) + np.arange(n) * float(np.min(g.spacing))
+    walls = [g.stiffness] + ([] if g.stiffness_right is None else [g.stiffness_right])
+    k = max(float(np.max(w)) for w in walls) * (SMOOTH_STIFFENING if params.sim.smooth else 1.0)
+    if g.positions is None:
+        x = float(np.min(g.first)) + np.arange(n) * float(np.min(g.spacing))
+    else:
+        x = np.asarray(g.positions, np.float64).reshape(-1, g.max_count)[0, :n]
     m_s, m_u = float(np.min(s.mass)), float(np.min(u.mass))
     j_s, j_u = float(np.min(s.inertia)), float(np.min(u.inertia))
     mu, j = m_s * m_u / (m_s + m_u), j_s * j_u / (j_s + j_u)
@@ -505,6 +536,11 @@ class Params:
             f"< tube.radius = {show(t.radius)} m so the gasket keeps a length "
             f"(natural length = tube.radius - sub.radius + preload, clearance {show(gap)} m)",
         )
+        if g.positions is not None:
+            n = int(np.ceil(np.max(g.count) - 1e-9))
+            top = np.asarray(g.positions)[n - 1]
+            check(f"gaskets.positions[{n - 1}]", top, bool(top <= t.length + 1e-12),
+                  f"<= tube.length = {show(t.length)} m (every gasket sits inside the tube)")  # fmt: skip
         # The n-th gasket (MODEL.md §8); a relaxed count puts it at x_1 + (n − 1) Δl.
         n_last = g.count if g.relaxed else np.ceil(g.count)
         last = g.first + (n_last - 1) * g.spacing

@@ -73,7 +73,7 @@ def parameters(cfg: Config, params) -> list[Parameter]:
             path = KeyPath(section, name)
             value = np.asarray(keypath.get(params, path), np.float64)
             derived = path.key in DERIVED and cfg.get(section, name) is None
-            if k.kind == LIST:
+            if k.kind == LIST or value.ndim > 0:  # a list, or a per-gasket profile
                 for i, v in enumerate(value.ravel()):
                     out.append(Parameter(KeyPath(section, name, i), float(v), k.unit, False))
             else:

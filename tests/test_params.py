@@ -2,7 +2,9 @@
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import pytest
+from conftest import make_params
 
 from sepjax.params import Gaskets, Params, Sim
 
@@ -93,3 +95,71 @@ def test_import_changes_no_jax_setting_and_32_bit_mode_fails_with_one_line():
     assert r.returncode == 1
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("ValueError: sepjax computes in float64") and "jax_enable_x64" in last
+
+
+def _graded_forms(p):
+    g = p.gaskets
+    pos = [float(v) for v in np.asarray(g.first + np.arange(20) * g.spacing)]
+    return ("gaskets.stiffness=" + str([float(g.stiffness)] * 20),
+            f"gaskets.stiffness_right={float(g.stiffness)}", "gaskets.positions=" + str(pos))  # fmt: skip
+
+
+def test_a_graded_layout_written_out_uniformly_runs_the_uniform_layout():
+    """Per-gasket lists equal to the uniform values give the uniform run, every state
+    within 1e-12 of its range (hard contact: a switch would show any difference)."""
+    from sepjax import integrate
+
+    base = make_params('sim.contact="hard"', "sim.duration=0.6")
+    graded = make_params('sim.contact="hard"', "sim.duration=0.6", *_graded_forms(base))
+    assert graded.gaskets.stiffness.shape == (20,) and graded.gaskets.positions.shape == (20,)
+    y0 = np.asarray(integrate.simulate(base).trajectory.y)
+    y1 = np.asarray(integrate.simulate(graded).trajectory.y)
+    scale = np.maximum(np.ptp(y0, axis=0), 1e-3 * np.max(np.abs(y0), axis=0)) + 1e-300
+    assert np.max(np.abs(y1 - y0) / scale) < 1e-12
+
+
+def test_each_wall_and_gasket_carries_its_own_stiffness():
+    import jax.numpy as jnp
+
+    from sepjax import forces
+
+    k_left = [float(k) for k in np.linspace(1e5, 2e6, 20)]
+    p = make_params("gaskets.stiffness=" + str(list(k_left)), "gaskets.stiffness_right=7e5")
+    ones = make_params("gaskets.stiffness=1.0")
+    y_s, eta2 = jnp.asarray(0.004), jnp.asarray(0.01)
+    for q in (p, ones):
+        assert q.gaskets.max_count == 20
+    f_l, f_r, c_l, c_r, _ = forces.gasket_forces(jnp.asarray(2.0), y_s, eta2, p, False)
+    assert np.any(np.asarray(c_l) > 0) and np.any(np.asarray(c_r) > 0)
+    np.testing.assert_allclose(np.asarray(f_l), np.array(k_left) * np.asarray(c_l), rtol=1e-14)
+    np.testing.assert_allclose(np.asarray(f_r), 7e5 * np.asarray(c_r), rtol=1e-14)
+
+
+@pytest.mark.parametrize("override, message", [
+    ("gaskets.stiffness=[1e5, 2e5]", "gaskets.stiffness = [100000.0, 200000.0]: must be a number or a list of gaskets.count = 20 values"),
+    ("gaskets.stiffness_right=" + str([5e5] * 19 + [-1.0]), "gaskets.stiffness_right[19] = -1.0: must be > 0 N/m"),
+    ("gaskets.positions=" + str([0.1 * i for i in range(20, 0, -1)]), "gaskets.positions[1] = 1.9000000000000001: must be > gaskets.positions[0]"),
+    ("gaskets.positions=" + str([0.1 + 0.15 * i for i in range(20)]), "gaskets.positions[19] = 2.95: must be <= tube.length"),
+    ("gaskets.positions=[0.1, 0.2, 0.2" + ", 0.5" * 17 + "]", "gaskets.positions[2] = 0.2: must be > gaskets.positions[1]"),
+])  # fmt: skip
+def test_bad_per_gasket_lists_are_one_line_naming_the_key_and_index(override, message):
+    from sepjax.config import ConfigError
+
+    with pytest.raises(ConfigError) as e:
+        make_params(override)
+    assert str(e.value).startswith(message) and "\n" not in str(e.value)
+
+
+def test_a_graded_config_is_written_back_runnable():
+    from sepjax.config import Config, as_run
+
+    base = make_params()
+    p = make_params(
+        *_graded_forms(base), "gaskets.stiffness_right=" + str([3e5 + 1e4 * i for i in range(20)])
+    )
+    g = as_run(p)["gaskets"]
+    assert len(g["stiffness"]) == len(g["stiffness_right"]) == len(g["positions"]) == 20
+    assert "first" not in g and "spacing" not in g
+    again = Config({s: t for s, t in as_run(p).items()}).build().gaskets
+    for name in ("stiffness", "stiffness_right", "positions"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(p.gaskets, name))
