@@ -19,6 +19,7 @@ from sepjax import __version__
 from sepjax.keys import BOOL, INT, LIST, NUM, PATH, STR, TRIM, Key, declared, must
 from sepjax.params import (
     DERIVED,
+    PER_GASKET,
     SECTIONS,
     UUV,
     Env,
@@ -27,7 +28,6 @@ from sepjax.params import (
     Params,
     Sim,
     Sub,
-    PER_GASKET,
     Tube,
     exact_slots,
 )
