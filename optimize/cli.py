@@ -34,6 +34,7 @@ from sepjax import metrics as mx
 from sepjax import uncertainty as un
 from sepjax.case import prepare
 from sepjax.cli import (
+    EXIT_FAILED,
     EXIT_USAGE,
     FORCE_HELP,
     check_out,
@@ -80,6 +81,12 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--checkpoint-every", type=int, default=5, metavar="N",
                     help="write a checkpoint every N steps (default 5)")  # fmt: skip
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    ap.add_argument("--layout", choices=("uniform", "graded"), default="uniform",
+                    help="uniform: one k_e, n and spacing (default); graded: a stiffness per "
+                    "gasket and per wall, and the positions, under CONFIG's [design] table")  # fmt: skip
+    ap.add_argument("--vibration-weight", type=float, default=0.0, metavar="V",
+                    help="with --layout graded: adds V times the vibration load over the "
+                    "baseline's to J (MODEL.md §9; default 0)")  # fmt: skip
     ap.add_argument("--robust", metavar="MEASURE",
                     help="minimise the mean or cvar:a (e.g. cvar:0.9) of J over the conditions "
                     "of the config's [uncertainty] table (MODEL.md §13)")  # fmt: skip
@@ -548,6 +555,44 @@ def _margin(ev, stat):
     return None if a is None or b is None else float(a - b)
 
 
+def _graded(a) -> int:
+    """``--layout graded``: one process; the result table on stdout."""
+    from optimize import graded
+
+    if a.weight is None:
+        raise ConfigError("--weight: required with --layout graded (a number in [0, 1])")
+    if a.robust is not None or a.pareto is not None or a.resume is not None:
+        raise ConfigError(
+            "--layout graded: runs one weight, without --robust, --pareto or --resume yet"
+        )
+    if not (math.isfinite(a.vibration_weight) and a.vibration_weight >= 0):
+        _bad("--vibration-weight", a.vibration_weight, ">= 0")
+    cfg = Config.load(a.config, a.overrides)
+    table = graded.DesignTable.read(cfg.values.get("design"))
+    if table.count is not None:
+        cfg = cfg.with_values(gaskets={"count": table.count})
+    base, _ = prepare(cfg)
+    out = out_dir(a.out, a.force)
+    out.mkdir(parents=True, exist_ok=True)
+    store.write_toml(out / "config.toml", as_run(base))
+    t0 = time.perf_counter()
+    r = graded.run(base, table, a.weight, vibration_weight=a.vibration_weight,
+                   steps=a.steps or graded.STEPS, temperature=a.temperature, progress=True)  # fmt: skip
+    graded.write(out, r, plots=not a.no_plots)
+    print(graded.report(r))
+    for line in r.at_bounds:
+        print(f"optimize: warning: {line}", file=sys.stderr)
+    print(
+        f"optimize: {r.steps} steps in {time.perf_counter() - t0:.1f} s; wrote {out}/",
+        file=sys.stderr,
+    )
+    if r.graded is None:
+        print("optimize: error: no layout met every [design] constraint in hard contact "
+              "(result.json lists the best uniform layout's values against them)", file=sys.stderr)  # fmt: skip
+        return EXIT_FAILED
+    return 0
+
+
 def main(argv=None) -> int:
     setup_process()  # the application owns the process
     a = parser().parse_args(argv)
@@ -563,6 +608,8 @@ def main(argv=None) -> int:
             return _evaluate(a)
         if a.resume is None and a.out is not None:
             check_out(a.out, a.force)  # in every process, before any joins the others
+        if a.layout == "graded":
+            return _graded(a)
         joined = join(a, "optimize")
         write = not joined or distributed.writes()
         try:

@@ -72,3 +72,36 @@ def pareto_plot(out: Path, rows: list[dict], paper: list[dict]) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, out / "pareto.png")
+
+
+def layout_figure(path: Path, r):
+    """layout.png: each gasket's stiffness against its height in the tube, left and right
+    walls, graded against the best uniform layout (log stiffness axis), and the hard
+    J of every iterate. ``r`` is a ``graded.Result``."""
+    plt = _plt()
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4.2), layout="constrained")
+    for ax, side in zip(axs[:2], ("left", "right")):
+        for name, c, style in (("best uniform", r.uniform, "s--"), ("graded", r.graded, "o-")):
+            if c is None:
+                continue
+            ax.plot(c.layout["positions"], c.layout[f"stiffness_{side}"], style, ms=4,
+                    label=f"{name}: J = {c.objective:.4g}")  # fmt: skip
+        ax.set_yscale("log")
+        ax.set_xlabel("gasket height above the tube bottom [m]")
+        ax.set_ylabel("stiffness k [N/m]")
+        ax.set_title(f"{side} wall")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    steps = [h["step"] for h in r.history]
+    hard = [h["hard_objective"] for h in r.history]
+    ok = [h["hard_feasible"] for h in r.history]
+    axs[2].plot(steps, hard, "-", lw=0.8, color="0.5", label="hard J of each iterate")
+    axs[2].plot([s for s, o in zip(steps, ok) if o], [h for h, o in zip(hard, ok) if o], "o", ms=3,
+                label="feasible in hard contact")  # fmt: skip
+    axs[2].axhline(r.uniform.objective, ls="--", color="k", lw=0.8, label="best uniform")
+    axs[2].set_xlabel("Adam step")
+    axs[2].set_ylabel("hard-mode J")
+    axs[2].grid(alpha=0.3)
+    axs[2].legend(fontsize=8)
+    save_figure(fig, path)
+    return fig

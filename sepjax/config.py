@@ -47,7 +47,7 @@ TRIM_KEYS = tuple(n for n, k in KEYS["uuv"].items() if k.kind == TRIM)
 DEGREES = tuple(n for n, k in KEYS["uuv"].items() if k.degrees)
 # Sections whose entries are not parameter keys; their own module reads them
 # (``[uncertainty]``: sepjax.uncertainty). Kept as given.
-FREE_TABLES = ("uncertainty",)
+FREE_TABLES = ("uncertainty", "design")
 
 
 class ConfigError(ValueError):

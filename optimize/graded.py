@@ -1,0 +1,495 @@
+"""Graded gasket layouts by gradient (MODEL.md §8, §9): a stiffness per gasket and
+per wall, and optionally free positions, at a fixed count, under the constraints
+of the config's ``[design]`` table.
+
+The design is an unconstrained vector mapped into the bounds, so every iterate
+is a valid layout:
+
+    k_i = exp(log k_lo + (log k_hi − log k_lo) σ(z_i))            (2n: left, right)
+    x_1 = F s_0,  x_{i+1} = x_i + g_min + F s_i,  s = softmax(u)   (n + 1 logits)
+
+with F = L_la − (n − 1) g_min the length left after the minimum gaps (the last
+share s_n is the room above the top gasket). The smooth-contact J of MODEL.md §9
+(plus an optional vibration term) and the ``[design]`` constraints, as an
+augmented Lagrangian, are differentiated in reverse mode through the
+checkpointed rollout; Adam steps the design. Every iterate is scored again in
+hard contact, and the best hard-feasible one is kept; the result is verified
+in hard contact on the full run. A design that violates a constraint there is
+never returned.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from sepjax import metrics as mx
+from sepjax.integrate import rollout
+from sepjax.keys import check, must
+from sepjax.params import Params
+
+# [design] constraint keys: (summary metric, "min" or "max" bound).
+CONSTRAINTS = {
+    "min_clearance_mm": ("min_clearance_mm", "min"),
+    "max_uuv_pitch_deg": ("pitch_uuv_deg", "max"),
+    "max_gasket_force_N": ("peak_gasket_force_N", "max"),
+    "max_vibration_N": ("vibration_load_N", "max"),
+    "min_exit_speed_mps": ("exit_speed_mps", "min"),
+}
+OTHER_KEYS = ("count", "stiffness", "min_gap_m", "vary")
+VARY = ("stiffness", "positions")
+STIFFNESS = (5e4, 5e6)  # N/m, the uniform optimiser's bounds
+MIN_GAP = 0.05  # m
+# The augmented Lagrangian's penalty weight on the normalised violations, and how
+# much a constraint must be slack to count as inactive in result.json.
+RHO = 100.0
+ACTIVE = 0.01
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignTable:
+    """The ``[design]`` table: limits (None: not set), stiffness bounds [N/m], the
+    minimum gap between gaskets [m], the count (None: the config's) and what varies."""
+
+    limits: dict
+    stiffness: tuple[float, float] = STIFFNESS
+    min_gap_m: float = MIN_GAP
+    count: int | None = None
+    vary: tuple[str, ...] = VARY
+
+    @classmethod
+    def read(cls, table: dict | None) -> DesignTable:
+        """Check the table; one-line ValueErrors naming the key and what it must be."""
+        table = dict(table or {})
+        for k in table:
+            check(f"design.{k}", k, k in CONSTRAINTS or k in OTHER_KEYS,
+                  "one of " + ", ".join([*CONSTRAINTS, *OTHER_KEYS]))  # fmt: skip
+        limits = {}
+        for k in CONSTRAINTS:
+            if k in table:
+                v = table[k]
+                ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                check(f"design.{k}", v, ok, "a finite number")
+                limits[k] = float(v)
+        lo, hi = table.get("stiffness", STIFFNESS)
+        check("design.stiffness", [lo, hi], 0 < lo < hi, "[lo, hi] with 0 < lo < hi [N/m]")
+        gap = float(table.get("min_gap_m", MIN_GAP))
+        check("design.min_gap_m", gap, gap > 0, "> 0 m")
+        count = table.get("count")
+        if count is not None:
+            check("design.count", count, isinstance(count, int) and count >= 2,
+                  "an integer >= 2 (a range of counts is not searched yet)")  # fmt: skip
+        vary = tuple(table.get("vary", VARY))
+        check("design.vary", list(vary), bool(vary) and set(vary) <= set(VARY),
+              'a non-empty list of "stiffness" and "positions"')  # fmt: skip
+        return cls(limits, (float(lo), float(hi)), gap, count, vary)
+
+
+def violations(m: mx.Metrics, limits: dict):
+    """Normalised violations g (positive: violated), one per limit, in ``limits``' order."""
+    out = []
+    for k, limit in limits.items():
+        name, sense = CONSTRAINTS[k]
+        v = mx.SCALAR_OF[name](m)
+        scale = max(abs(limit), 1e-12)
+        out.append((limit - v) / scale if sense == "min" else (v - limit) / scale)
+    return jnp.stack(out) if out else jnp.zeros(0)
+
+
+class Layout(NamedTuple):
+    """Per-gasket values of one graded layout, each (n,): left and right k [N/m], x [m]."""
+
+    stiffness_left: jnp.ndarray
+    stiffness_right: jnp.ndarray
+    positions: jnp.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Space:
+    """The map from the unconstrained design z to a Layout (``n`` gaskets)."""
+
+    n: int
+    tube_length: float
+    stiffness: tuple[float, float]
+    min_gap: float
+    vary: tuple[str, ...]
+    fixed_positions: tuple[float, ...]
+
+    @property
+    def size(self) -> int:
+        return 2 * self.n + (self.n + 1 if "positions" in self.vary else 0)
+
+    def layout(self, z) -> Layout:
+        n = self.n
+        lo, hi = (math.log(v) for v in self.stiffness)
+        k = jnp.exp(lo + (hi - lo) * jax.nn.sigmoid(z[: 2 * n]))
+        if "positions" in self.vary:
+            free = self.tube_length - (n - 1) * self.min_gap
+            s = jax.nn.softmax(z[2 * n :])
+            x = jnp.cumsum(free * s[:n] + jnp.where(jnp.arange(n) > 0, self.min_gap, 0.0))
+        else:
+            x = jnp.asarray(self.fixed_positions)
+        return Layout(k[:n], k[n:], x)
+
+    def start(self, k_left, k_right, positions) -> np.ndarray:
+        """z of a layout (inside the bounds; a value on a bound moves 1e-6 of the range in)."""
+        lo, hi = (math.log(v) for v in self.stiffness)
+        frac = (np.log(np.concatenate([k_left, k_right])) - lo) / (hi - lo)
+        frac = np.clip(frac, 1e-6, 1 - 1e-6)
+        z = [np.log(frac) - np.log1p(-frac)]
+        if "positions" in self.vary:
+            x = np.asarray(positions, np.float64)
+            free = self.tube_length - (self.n - 1) * self.min_gap
+            parts = np.diff(np.concatenate([[0.0], x])) - np.where(
+                np.arange(self.n) > 0, self.min_gap, 0
+            )
+            parts = np.append(parts, self.tube_length - x[-1])
+            check("design.min_gap_m", self.min_gap, bool(np.all(parts > 0)),
+                  f"below the starting layout's smallest gap {np.min(np.diff(x)):.4g} m")  # fmt: skip
+            z.append(np.log(parts / free))
+        return np.concatenate(z)
+
+
+def apply(params: Params, lay: Layout) -> Params:
+    """``params`` with the graded layout (traceable; the count's slots exactly)."""
+    g = params.gaskets.replace(stiffness=lay.stiffness_left, stiffness_right=lay.stiffness_right,
+                               positions=lay.positions)  # fmt: skip
+    return params.replace(gaskets=g)
+
+
+@dataclasses.dataclass(frozen=True)
+class Goal:
+    """J = w P/P₀ + (1 − w) F/F₀ + v V/V₀ (MODEL.md §9), references in one contact mode."""
+
+    weight: float
+    vibration_weight: float
+    pitch_ref: float
+    load_ref: float
+    vibration_ref: float
+    temperature: tuple[float, float]
+
+    def value(self, m: mx.Metrics):
+        v = jnp.maximum(m.vibration_left, m.vibration_right)
+        return (self.weight * m.soft_pitch / self.pitch_ref
+                + (1 - self.weight) * m.soft_load / self.load_ref
+                + self.vibration_weight * v / self.vibration_ref)  # fmt: skip
+
+
+def goal_for(params: Params, weight: float, vibration_weight: float, temperature: float,
+             contact: str, tau=None) -> Goal:  # fmt: skip
+    """The Goal normalised by ``params``' own layout in ``contact`` mode; the temperatures
+    (τ_P, τ_F) are ``temperature`` × the smooth baseline's maxima unless ``tau`` is given."""
+    if tau is None:
+        m = _metrics(with_contact(params, "smooth"), (1.0, 1.0))
+        tau = (
+            temperature * max(float(m.pitch_sub), 1e-9),
+            temperature * max(float(m.peak_load), 1e-9),
+        )
+    m = _metrics(with_contact(params, contact), tau)
+    v = max(float(m.vibration_left), float(m.vibration_right), 1e-9)
+    return Goal(weight, vibration_weight, float(m.soft_pitch), float(m.soft_load), v, tau)
+
+
+def with_contact(params: Params, contact: str) -> Params:
+    return params.replace(sim=params.sim.replace(contact=contact))
+
+
+@jax.jit
+def _metrics(params, tau):
+    return rollout(params, temperature=tau).metrics
+
+
+def lagrangian(j, g, lam):
+    """J plus the augmented-Lagrangian terms of the inequality constraints g ≤ 0
+    (Powell–Hestenes–Rockafellar): Σ (max(0, λ + ρg)² − λ²)/(2ρ)."""
+    return j + jnp.sum((jax.nn.relu(lam + RHO * g) ** 2 - lam**2) / (2 * RHO))
+
+
+def make_step(space: Space, params: Params, goal: Goal, limits: dict):
+    """The jitted Adam step in smooth contact: (z, opt state, λ, lr) → (z', state',
+    λ', J, g); reverse mode (``jax.value_and_grad``) through the checkpointed rollout."""
+    adam = optax.scale_by_adam()
+
+    def f(z, lam):
+        m = rollout(apply(params, space.layout(z)), temperature=goal.temperature).metrics
+        j = goal.value(m)
+        g = violations(m, limits)
+        return lagrangian(j, g, lam), (j, g)
+
+    @jax.jit
+    def step(z, state, lam, lr):
+        (_, (j, g)), grad = jax.value_and_grad(f, has_aux=True)(z, lam)
+        ok = jnp.isfinite(j) & jnp.all(jnp.isfinite(grad))
+        upd, new = adam.update(jnp.where(ok, grad, 0.0), state, z)
+        new = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), new, state)
+        lam = jnp.where(ok, jax.nn.relu(lam + RHO * g), lam)
+        return jnp.where(ok, z - lr * upd, z), new, lam, j, g
+
+    return step, adam
+
+
+def make_score(space: Space, params: Params, goal: Goal, limits: dict):
+    """The jitted hard-contact score of z: (J, g, Metrics)."""
+
+    @jax.jit
+    def score(z):
+        m = rollout(apply(params, space.layout(z)), temperature=goal.temperature).metrics
+        return goal.value(m), violations(m, limits), m
+
+    return score
+
+
+def feasible(g, status) -> bool:
+    return int(status) == mx.OK and bool(np.all(np.asarray(g) <= 1e-9))
+
+
+def bad_limit(key: str, value) -> str:
+    return must(f"design.{key}", value, "a limit that some layout can meet")
+
+
+# ---------------------------------------------------------------- the command's parts
+
+TABLE = ("objective", "pitch_sub_deg", "peak_load_N", "peak_gasket_force_N", "min_clearance_mm",
+         "pitch_uuv_deg", "vibration_load_N", "exit_speed_mps")  # fmt: skip
+STEPS = 40
+LR = 0.2
+
+
+@dataclasses.dataclass(frozen=True)
+class Candidate:
+    """One layout scored in hard contact on the full run."""
+
+    layout: dict  # stiffness_left, stiffness_right, positions: lists [N/m], [m]
+    objective: float
+    metrics: dict  # metrics.summary
+    constraints: list  # [{key, value, limit, satisfied, active}]
+    feasible: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class Result:
+    weight: float
+    vibration_weight: float
+    count: int
+    vary: tuple[str, ...]
+    baseline: Candidate
+    uniform: Candidate  # the best uniform stiffness at the same positions, same constraints
+    graded: Candidate | None  # None: no feasible layout was found
+    history: list  # [{step, smooth_objective, hard_objective, hard_feasible}]
+    at_bounds: list  # one line per variable that ends on a bound
+    steps: int
+    interrupted: bool
+    best_params: Params | None
+
+
+def _candidate(params: Params, lay: Layout, goal: Goal, limits: dict) -> Candidate:
+    p = apply(params, lay)
+    m = _metrics(with_contact(p, "hard"), goal.temperature)
+    g = np.asarray(violations(m, limits))
+    s = mx.summary(m, p)
+    rows = []
+    for (k, limit), gi in zip(limits.items(), g):
+        value = s[CONSTRAINTS[k][0]]
+        rows.append({"key": k, "value": value, "limit": limit, "satisfied": bool(gi <= 1e-9),
+                     "active": bool(gi > -ACTIVE)})  # fmt: skip
+    j = float(goal.value(m))
+    return Candidate({"stiffness_left": [float(v) for v in lay.stiffness_left],
+                      "stiffness_right": [float(v) for v in lay.stiffness_right],
+                      "positions": [float(v) for v in lay.positions]},
+                     j, s, rows, feasible(g, mx.status(m)))  # fmt: skip
+
+
+def _bounds_hit(space: Space, lay: Layout) -> list:
+    lo, hi = space.stiffness
+    out = []
+    for side, ks in (("left", lay.stiffness_left), ("right", lay.stiffness_right)):
+        for i, k in enumerate(np.asarray(ks)):
+            frac = (math.log(k) - math.log(lo)) / (math.log(hi) - math.log(lo))
+            if frac < 0.005 or frac > 0.995:
+                bound = "lower" if frac < 0.5 else "upper"
+                out.append(f"stiffness_{side}[{i}] = {k:.4g} N/m is on its {bound} bound")
+    if "positions" in space.vary:
+        x = np.asarray(lay.positions)
+        gaps = np.diff(x)
+        for i in np.flatnonzero(gaps < space.min_gap * 1.01):
+            out.append(f"positions[{i + 1}] - positions[{i}] = {gaps[i]:.4g} m is on min_gap_m")
+        if x[0] < 0.005:
+            out.append(f"positions[0] = {x[0]:.4g} m is at the tube bottom")
+        if x[-1] > space.tube_length - 0.005:
+            out.append(f"positions[{space.n - 1}] = {x[-1]:.4g} m is at the tube exit")
+    return out
+
+
+def run(params: Params, table: DesignTable, weight: float, *, vibration_weight: float = 0.0,
+        steps: int = STEPS, lr: float = LR, temperature: float = 0.01, search_steps=None,
+        progress: bool = False) -> Result:  # fmt: skip
+    """The graded optimisation of ``params`` (the config's own layout, trim solved, exact
+    slots, ``table.count`` gaskets) at weight w; J normalised by that layout in each mode.
+
+    ``search_steps``: the rollout length of the search (default: the hard baseline's
+    exit plus 5 %); every reported candidate is scored on the full run."""
+    n = int(round(float(params.gaskets.count)))
+    limits = table.limits
+    from sepjax import geometry as geo
+
+    x0 = np.asarray(geo.slot_positions(params.gaskets))[:n]
+    space = Space(n, float(params.tube.length), table.stiffness, table.min_gap_m, table.vary,
+                  tuple(float(v) for v in x0))  # fmt: skip
+    full_hard = with_contact(params, "hard")
+    h0 = goal_for(params, weight, vibration_weight, temperature, "hard")
+    s0 = goal_for(params, weight, vibration_weight, temperature, "smooth", tau=h0.temperature)
+    if search_steps is None:
+        exit_t = float(_metrics(full_hard, h0.temperature).exit_time)
+        every = params.sim.save_every
+        search_steps = params.sim.n_steps
+        if np.isfinite(exit_t):
+            blocks = math.ceil(exit_t * 1.05 / float(params.sim.dt) / every)
+            search_steps = int(min(blocks * every, params.sim.n_steps))
+    short = params.replace(sim=params.sim.replace(n_steps=int(search_steps)))
+    k0 = np.broadcast_to(np.asarray(params.gaskets.stiffness), (params.gaskets.max_count,))[:n]
+    k0r = params.gaskets.stiffness_right
+    k0r = k0 if k0r is None else np.broadcast_to(np.asarray(k0r), (params.gaskets.max_count,))[:n]
+    baseline = _candidate(params, Layout(k0, k0r, x0), h0, limits)
+
+    score = make_score(space, with_contact(short, "hard"), h0, limits)
+
+    # The best uniform stiffness under the same constraints, at the same positions:
+    # a log grid, then a finer one around its best feasible point.
+    def uniform_z(k):
+        return space.start(np.full(n, k), np.full(n, k), x0)
+
+    lo, hi = table.stiffness
+    tried = {}
+    for k in np.geomspace(lo, hi, 17):
+        j, g, m = score(jnp.asarray(uniform_z(k)))
+        tried[float(k)] = (float(j), feasible(g, mx.status(m)))
+    ok = [k for k, (j, f) in tried.items() if f and np.isfinite(j)]
+    pick = min(ok, key=lambda k: tried[k][0]) if ok else min(tried, key=lambda k: tried[k][0])
+    for k in np.geomspace(pick / 1.33, pick * 1.33, 7):
+        k = float(np.clip(k, lo, hi))
+        j, g, m = score(jnp.asarray(uniform_z(k)))
+        tried[k] = (float(j), feasible(g, mx.status(m)))
+    ok = [k for k, (j, f) in tried.items() if f and np.isfinite(j)]
+    k_uniform = min(ok, key=lambda k: tried[k][0]) if ok else pick
+    uniform = _candidate(params, space.layout(jnp.asarray(uniform_z(k_uniform))), h0, limits)
+
+    step, adam = make_step(space, with_contact(short, "smooth"), s0, limits)
+    z = jnp.asarray(uniform_z(k_uniform))
+    state = adam.init(z)
+    lam = jnp.zeros(len(limits))
+    history, best = [], []  # best: (hard J, step, z) of hard-feasible iterates
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=steps, unit="step", desc="graded", leave=False)
+    interrupted = False
+    try:
+        for i in range(steps + 1):
+            j_h, g_h, m_h = score(z)
+            ok_h = bool(feasible(g_h, mx.status(m_h)) and np.isfinite(float(j_h)))
+            if ok_h:
+                best.append((float(j_h), i, np.asarray(z)))
+            row = {"step": i, "hard_objective": float(j_h), "hard_feasible": ok_h}
+            if i == steps:
+                history.append(row | {"smooth_objective": None})
+                break
+            frac = i / max(steps, 1)
+            rate = lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * frac)))
+            z, state, lam, j_s, _ = step(z, state, lam, rate)
+            history.append(row | {"smooth_objective": float(j_s)})
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(hard_J=f"{float(j_h):.4g}")
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if bar is not None:
+            bar.close()
+    # The best few hard-feasible iterates, verified on the full run in order.
+    graded = None
+    for _, _, zb in sorted(best, key=lambda b: b[0])[:5]:
+        c = _candidate(params, space.layout(jnp.asarray(zb)), h0, limits)
+        if c.feasible:
+            graded, lay = c, space.layout(jnp.asarray(zb))
+            break
+    best_params = None if graded is None else apply(params, Layout(*(np.asarray(v) for v in lay)))
+    return Result(weight, vibration_weight, n, table.vary, baseline, uniform, graded, history,
+                  [] if graded is None else _bounds_hit(space, lay), len(history) - 1,
+                  interrupted, best_params)  # fmt: skip
+
+
+def as_dict(r: Result) -> dict:
+    """result.json: every candidate by name, with its constraints and the table's metrics."""
+
+    def cand(c: Candidate | None):
+        if c is None:
+            return None
+        row = {"objective": c.objective} | {k: c.metrics.get(k) for k in TABLE[1:]}
+        return {"layout": c.layout, "table": row, "constraints": c.constraints,
+                "feasible": c.feasible, "status": c.metrics["status"]}  # fmt: skip
+
+    return {"layout": "graded", "weight": r.weight, "vibration_weight": r.vibration_weight,
+            "count": r.count, "vary": list(r.vary), "contact": "hard", "steps": r.steps,
+            "interrupted": r.interrupted, "baseline": cand(r.baseline),
+            "best_uniform": cand(r.uniform), "graded": cand(r.graded),
+            "graded_over_uniform": None if r.graded is None else r.graded.objective / r.uniform.objective,
+            "at_bounds": r.at_bounds, "history": r.history}  # fmt: skip
+
+
+UNITS = {"objective": "", "pitch_sub_deg": "deg", "peak_load_N": "N", "peak_gasket_force_N": "N",
+         "min_clearance_mm": "mm", "pitch_uuv_deg": "deg", "vibration_load_N": "N",
+         "exit_speed_mps": "m/s"}  # fmt: skip
+LABELS = {"objective": "hard-mode J", "pitch_sub_deg": "sub-vehicle peak pitch",
+          "peak_load_N": "peak combined wall load", "peak_gasket_force_N": "peak single-gasket force",
+          "min_clearance_mm": "minimum wall clearance", "pitch_uuv_deg": "UUV peak pitch change",
+          "vibration_load_N": "vibration load (RMS high-pass)", "exit_speed_mps": "exit speed"}  # fmt: skip
+
+
+def report(r: Result) -> str:
+    """The console table: baseline, best uniform and graded layouts in physical units."""
+    cols = [("baseline", r.baseline), ("best uniform", r.uniform), ("graded", r.graded)]
+    lines = [f"graded layout, n = {r.count}, w = {r.weight:g}, varying {' and '.join(r.vary)}"
+             f"{', vibration weight ' + format(r.vibration_weight, 'g') if r.vibration_weight else ''}"
+             f" (hard contact, full run){'; interrupted' if r.interrupted else ''}",
+             f"  {'':32s}" + "".join(f"{name:>15s}" for name, _ in cols)]  # fmt: skip
+    for k in TABLE:
+        cells = []
+        for _, c in cols:
+            v = None if c is None else (c.objective if k == "objective" else c.metrics.get(k))
+            cells.append(f"{'n/a' if v is None else format(v, '.4g'):>15s}")
+        unit = f" [{UNITS[k]}]" if UNITS[k] else ""
+        lines.append(f"  {LABELS[k] + unit:32s}" + "".join(cells))
+    if r.graded is not None:
+        for row in r.graded.constraints:
+            state = "active" if row["active"] else "slack"
+            lines.append(f"  constraint design.{row['key']} = {row['limit']:g}: {row['value']:.4g} "
+                         f"({'holds' if row['satisfied'] else 'VIOLATED'}, {state})")  # fmt: skip
+        lines.append(
+            f"  graded J / best uniform J = {r.graded.objective / r.uniform.objective:.3f}"
+        )
+    return "\n".join(lines)
+
+
+def write(out, r: Result, *, plots: bool = True) -> None:
+    """result.json, history.csv, best.toml (the verified layout, runnable) and layout.png."""
+    from pathlib import Path
+
+    from optimize import store
+    from sepjax.config import as_run
+    from sepjax.files import write_json
+
+    out = Path(out)
+    write_json(out / "result.json", as_dict(r))
+    if r.best_params is not None:
+        store.write_toml(out / "best.toml", as_run(r.best_params))
+    if plots:
+        from optimize.plots import layout_figure
+
+        layout_figure(out / "layout.png", r)

@@ -1,0 +1,127 @@
+"""The graded optimiser: its parametrisation, its gradient, its constraints, its files."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import SHORT, make_params
+
+from optimize import graded
+
+
+def _space(p, vary=graded.VARY, min_gap=0.05):
+    n = int(p.gaskets.count)
+    x0 = tuple(float(v) for v in np.asarray(p.gaskets.first + np.arange(n) * p.gaskets.spacing))
+    return graded.Space(n, float(p.tube.length), graded.STIFFNESS, min_gap, vary, x0)
+
+
+def test_every_design_vector_is_a_valid_layout_and_the_start_maps_back():
+    p = make_params()
+    space = _space(p)
+    rng = np.random.default_rng(0)
+    for scale in (0.1, 3.0, 30.0):
+        lay = space.layout(jnp.asarray(rng.normal(0, scale, space.size)))
+        k = np.concatenate([lay.stiffness_left, lay.stiffness_right])
+        lo, hi = graded.STIFFNESS  # to rounding: exp(log 5e4) may be 49999.999…
+        assert np.all((k >= lo * (1 - 1e-12)) & (k <= hi * (1 + 1e-12)))
+        x = np.asarray(lay.positions)
+        assert x[0] >= 0 and x[-1] <= float(p.tube.length) + 1e-12
+        assert np.all(np.diff(x) >= 0.05 - 1e-12)
+    k_l, k_r = np.geomspace(1e5, 2e6, 20), np.full(20, 7e5)
+    back = space.layout(jnp.asarray(space.start(k_l, k_r, space.fixed_positions)))
+    np.testing.assert_allclose(back.stiffness_left, k_l, rtol=1e-10)
+    np.testing.assert_allclose(back.stiffness_right, k_r, rtol=1e-10)
+    np.testing.assert_allclose(back.positions, space.fixed_positions, rtol=1e-10, atol=1e-12)
+    # a layout packed tighter than min_gap_m cannot be a start
+    with pytest.raises(ValueError, match="design.min_gap_m"):
+        _space(p, min_gap=0.2).start(k_l, k_r, space.fixed_positions)
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"min_clearence_mm": 10}, "design.min_clearence_mm = 'min_clearence_mm': must be one of"),
+    ({"max_vibration_N": "low"}, "design.max_vibration_N = 'low': must be a finite number"),
+    ({"stiffness": [5e6, 5e4]}, "design.stiffness = [5000000.0, 50000.0]: must be [lo, hi]"),
+    ({"count": 2.5}, "design.count = 2.5: must be an integer >= 2"),
+    ({"vary": ["count"]}, "design.vary = ['count']: must be a non-empty list"),
+])  # fmt: skip
+def test_a_bad_design_table_is_one_line(table, message):
+    with pytest.raises(ValueError) as e:
+        graded.DesignTable.read(table)
+    assert str(e.value).startswith(message) and "\n" not in str(e.value)
+
+
+@pytest.mark.slow
+def test_the_reverse_mode_gradient_matches_central_differences(short_params):
+    """∂J/∂z (reverse mode, checkpointed) along per-gasket stiffnesses of both walls and
+    position logits, against central differences, 1e-3 relative."""
+    p = short_params
+    space = _space(p)
+    goal = graded.goal_for(p, 0.5, 0.5, 0.01, "smooth")
+    lim = {"min_clearance_mm": 15.0}
+
+    @jax.jit
+    def f(z):
+        m = graded.rollout(graded.apply(p, space.layout(z)), temperature=goal.temperature).metrics
+        return graded.lagrangian(goal.value(m), graded.violations(m, lim), jnp.asarray([0.5]))
+
+    z0 = jnp.asarray(space.start(np.full(20, 5e5), np.full(20, 5e5), space.fixed_positions))
+    z0 = z0 + 0.3 * jnp.sin(jnp.arange(space.size))  # off the uniform point
+    g = np.asarray(jax.jit(jax.grad(f))(z0))
+    h = 1e-4
+    for i in (3, 17, 20 + 12, 40 + 5, 40 + 14):
+        e = jnp.zeros(space.size).at[i].set(h)
+        fd = (float(f(z0 + e)) - float(f(z0 - e))) / (2 * h)
+        assert abs(fd) > 1e-5, i
+        assert g[i] == pytest.approx(fd, rel=1e-3), (i, g[i], fd)
+
+
+@pytest.fixture(scope="module")
+def graded_run(tmp_path_factory):
+    from optimize import cli
+
+    out = tmp_path_factory.mktemp("graded") / "run"
+    cfg = out.parent / "design.toml"
+    cfg.write_text('[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\n')
+    sets = [a for s in SHORT for a in ("--set", s)]
+    code = cli.main([str(cfg), "--weight", "0.5", "--layout", "graded", "--steps", "3",
+                     "--out", str(out), "--no-plots", *sets])  # fmt: skip
+    return code, out
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("graded")
+def test_a_graded_run_returns_a_hard_feasible_design_that_simulate_reproduces(graded_run, tmp_path):
+    from sepjax import cli
+
+    code, out = graded_run
+    assert code == 0
+    r = json.loads((out / "result.json").read_text())
+    g = r["graded"]
+    assert g["feasible"] and all(c["satisfied"] for c in g["constraints"])
+    assert g["table"]["min_clearance_mm"] >= 14.0
+    assert g["table"]["objective"] <= r["best_uniform"]["table"]["objective"]
+    assert len(g["layout"]["stiffness_left"]) == 20
+    # best.toml runs, and hard-mode simulate gives the metrics result.json reports
+    sim = tmp_path / "sim"
+    assert cli.main(["simulate", str(out / "best.toml"), "--set", 'sim.contact="hard"',
+                     "--out", str(sim), "--no-plots"]) == 0  # fmt: skip
+    s = json.loads((sim / "summary.json").read_text())
+    for k in ("pitch_sub_deg", "peak_load_N", "min_clearance_mm", "vibration_load_N"):
+        assert s[k] == pytest.approx(g["table"][k], rel=1e-12), k
+
+
+@pytest.mark.slow
+def test_an_infeasible_design_table_exits_non_zero_with_one_line(tmp_path, capsys):
+    from optimize import cli
+
+    cfg = tmp_path / "design.toml"  # more than the 20 mm radial gap: no layout can keep it
+    cfg.write_text('[design]\nvary = ["stiffness"]\nmin_clearance_mm = 25.0\n')
+    sets = [a for s in SHORT for a in ("--set", s)]
+    code = cli.main([str(cfg), "--weight", "0.5", "--layout", "graded", "--steps", "1",
+                     "--out", str(tmp_path / "run"), "--no-plots", *sets])  # fmt: skip
+    assert code == 4
+    errors = [x for x in capsys.readouterr().err.splitlines() if x.startswith("optimize: error")]
+    assert len(errors) == 1 and "no layout met every [design] constraint" in errors[0]
+    assert json.loads((tmp_path / "run" / "result.json").read_text())["graded"] is None
