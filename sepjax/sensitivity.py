@@ -71,6 +71,8 @@ def parameters(cfg: Config, params) -> list[Parameter]:
             if not hasattr(getattr(params, section), name):
                 continue
             path = KeyPath(section, name)
+            if keypath.get(params, path) is None:  # an optional key not set (a graded layout's)
+                continue
             value = np.asarray(keypath.get(params, path), np.float64)
             derived = path.key in DERIVED and cfg.get(section, name) is None
             if k.kind == LIST or value.ndim > 0:  # a list, or a per-gasket profile

@@ -111,10 +111,10 @@ def test_schema_validation_and_as_run_come_from_one_declaration_per_key():
         extra = set(SCHEMA[section]) - set(config_fields)
         assert extra == set(getattr(cls, "EXTRA_KEYS", {}))
     written = as_run(prepare(Config.load(None))[0])
-    # every key but the table path, and the slot count where it is the count's own
-    assert {s: set(t) for s, t in written.items()} == {
-        s: set(t) - {"normal_coefficient_table", "max_count"} for s, t in SCHEMA.items()
-    }
+    # every key but the table path, the slot count where it is the count's own, and the
+    # graded layout's optional lists where they are not given
+    unset = {"normal_coefficient_table", "max_count", "stiffness_right", "positions"}
+    assert {s: set(t) for s, t in written.items()} == {s: set(t) - unset for s, t in SCHEMA.items()}
     padded = as_run(prepare(Config.load(None, ["gaskets.max_count=40"]))[0])
     assert padded["gaskets"]["max_count"] == 40
     # a range declared once gives the message
