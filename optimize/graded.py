@@ -29,9 +29,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from sepjax import geometry as geo
 from sepjax import metrics as mx
 from sepjax.integrate import rollout
-from sepjax.keys import check, must
+from sepjax.keys import check
 from sepjax.params import Params
 
 # [design] constraint keys: (summary metric, "min" or "max" bound).
@@ -249,10 +250,6 @@ def feasible(g, status) -> bool:
     return int(status) == mx.OK and bool(np.all(np.asarray(g) <= 1e-9))
 
 
-def bad_limit(key: str, value) -> str:
-    return must(f"design.{key}", value, "a limit that some layout can meet")
-
-
 # ---------------------------------------------------------------- the command's parts
 
 TABLE = ("objective", "pitch_sub_deg", "peak_load_N", "peak_gasket_force_N", "min_clearance_mm",
@@ -336,8 +333,6 @@ def run(params: Params, table: DesignTable, weight: float, *, vibration_weight: 
     exit plus 5 %); every reported candidate is scored on the full run."""
     n = int(round(float(params.gaskets.count)))
     limits = table.limits
-    from sepjax import geometry as geo
-
     x0 = np.asarray(geo.slot_positions(params.gaskets))[:n]
     space = Space(n, float(params.tube.length), table.stiffness, table.min_gap_m, table.vary,
                   tuple(float(v) for v in x0))  # fmt: skip
