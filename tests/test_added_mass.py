@@ -79,6 +79,7 @@ def _drift(contact, dt, *extra):
             np.max(np.abs(fluid)))  # fmt: skip
 
 
+@pytest.mark.slow
 def test_bodies_plus_fluid_impulse_conserve_momentum_to_rk4_order():
     """Smooth mode: the drift is RK4's truncation, falling 16× per halved step."""
     lin1, ang1, fluid = _drift("smooth", 2e-4)
@@ -88,6 +89,7 @@ def test_bodies_plus_fluid_impulse_conserve_momentum_to_rk4_order():
     assert lin1 / lin2 > 12 and ang1 / ang2 > 12
 
 
+@pytest.mark.slow
 def test_hard_mode_momentum_drift_falls_with_the_step():
     """Hard mode: ξ_e's clamp has a kink when the tail exits, so RK4 drops to low order there.
 
@@ -101,6 +103,7 @@ def test_hard_mode_momentum_drift_falls_with_the_step():
     assert lin2 < lin1 / 2 and lin1 < 1e-4 * fluid
 
 
+@pytest.mark.slow
 def test_gradients_with_added_mass_match_finite_differences():
     p = make_params(*AM, "sim.duration=1.1")
 

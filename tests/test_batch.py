@@ -24,6 +24,7 @@ def family():
                                      f"gaskets.count={n}") for k, n in zip(ks, ns)])  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_batch_equals_a_loop_of_single_runs(family):
     res = batch.evaluate(batch.stack(family), chunk=2)  # two chunks, the last one padded
     assert res.ok.all()
@@ -33,6 +34,7 @@ def test_a_batch_equals_a_loop_of_single_runs(family):
             np.testing.assert_allclose(b, np.asarray(a), rtol=1e-12, atol=1e-12, err_msg=name)
 
 
+@pytest.mark.slow
 def test_a_broken_sample_is_flagged_and_the_others_are_intact(family):
     # A NaN stiffness skips validation (as inside jit) and poisons that rollout alone.
     # (5e9 N/m, far past the RK4 bound, used to blow up too; on the calibrated
@@ -103,6 +105,7 @@ SHARDED = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_sharded_over_two_host_devices_equals_one_device():
     """batch.evaluate, and batch.spread for any jitted batch."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")

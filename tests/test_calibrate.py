@@ -63,6 +63,7 @@ sigma = 100
     return path
 
 
+@pytest.mark.slow
 def test_recovers_two_parameters_from_targets_it_generated(tmp_path):
     path = _targets(tmp_path)
     cfg = Config.load(None, list(SHORT))
@@ -86,6 +87,7 @@ def test_recovers_two_parameters_from_targets_it_generated(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_hold_keeps_table2_trim_while_other_keys_move_it():
     p = make_params("uuv.speed=1.0", "tube.x=0.3")
     t0 = trim.solve(p)

@@ -15,6 +15,7 @@ from sepjax import cli
 SHORT = [a for s in _SHORT for a in ("--set", s)]
 
 
+@pytest.mark.slow
 def test_simulate_writes_every_output(tmp_path, capsys):
     out = tmp_path / "run"
     assert cli.main(["simulate", "--out", str(out), *SHORT]) == 0
@@ -78,6 +79,7 @@ def test_trim_json(capsys):
     assert t["elevator_moment_Nm"] == pytest.approx(4470.44, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_bad_config_exits_2_with_one_line(tmp_path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[gaskets]\nstiffnes = 1e5\n")
@@ -109,6 +111,7 @@ def test_force_removes_the_stale_files_of_an_earlier_run_and_nothing_else(tmp_pa
         "config.toml", "notes.txt", "summary.json", "trajectory.npz"]  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
     """An absurd cross-flow drag coefficient overflows the sub-vehicle's state in stage 2."""
     args = ["--set", "sub.crossflow_cd=1e12", "--set", "sim.duration=0.6"]
@@ -168,6 +171,7 @@ def test_version_and_a_sweep_with_nothing_to_sweep(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_a_stable_but_coarse_step_warns_and_check_dt_compares_dt_with_half_of_it(
     tmp_path, capsys, monkeypatch
 ):
@@ -223,6 +227,7 @@ print("hits", seen["/jax/compilation_cache/cache_hits"],
 """
 
 
+@pytest.mark.slow
 def test_a_second_process_finds_its_programs_in_the_cache(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_")}
     # every program written, however fast it compiles, so the count below is exact

@@ -76,6 +76,7 @@ def test_override_values_are_toml_else_strings():
     assert parse_override("uuv.cl=[0, 2]") == ("uuv", "cl", [0, 2])
 
 
+@pytest.mark.slow
 def test_derived_defaults_follow_the_other_values():
     p, _ = prepare(Config.load(None, ["gaskets.count=10", "sub.head_length=2.0"]))
     assert float(p.tube.length) == pytest.approx(0.8866 + 2.0)

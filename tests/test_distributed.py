@@ -62,6 +62,7 @@ def single(tmp_path_factory):
     return rows(out / "sweep.csv")
 
 
+@pytest.mark.slow
 def test_two_processes_write_the_rows_of_one(tmp_path, single):
     procs = start(tmp_path / "two")
     outs = [p.communicate(timeout=LIMIT_S) for p in procs]
@@ -72,6 +73,7 @@ def test_two_processes_write_the_rows_of_one(tmp_path, single):
         ".sepjax-written", "base.toml", "sweep.csv", "sweep.json"]  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_killed_process_fails_the_other_fast_and_resume_completes(tmp_path, single):
     out = tmp_path / "killed"
     p0, p1 = start(out)
@@ -93,6 +95,7 @@ def test_a_killed_process_fails_the_other_fast_and_resume_completes(tmp_path, si
     assert_rows_equal(rows(out / "sweep.csv"), single)
 
 
+@pytest.mark.slow
 def test_an_unreachable_coordinator_fails_within_the_timeout(tmp_path):
     code = ("import sys; from sepjax import distributed as d\n"
             "try:\n    d.start(d.Group(sys.argv[1], 2, 1), timeout=3)\n"
@@ -126,6 +129,7 @@ def test_the_command_needs_a_shared_out_folder(capsys):
     assert "--out: required across processes" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_pareto_front_over_two_processes_is_the_one_of_one(tmp_path, pareto):
     """Its weights' Adam steps and hard-mode blocks split over the two processes'
     devices (batch.spread); process 0 alone writes."""

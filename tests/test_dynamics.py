@@ -22,6 +22,7 @@ FREE = (
 
 
 @pytest.mark.parametrize("mode", ["hard", "smooth"])
+@pytest.mark.slow
 def test_momentum_is_conserved_without_external_forces(mode):
     p = make_params(*FREE, f'sim.contact="{mode}"', "sim.duration=1.2")
     r = integrate.simulate(p)
@@ -52,6 +53,7 @@ def test_stage1_lock_keeps_the_sub_vehicle_fixed_in_the_tube():
     np.testing.assert_array_equal(np.stack([q.y_s, q.eta2, qd.xd_s, qd.yd_s, qd.w2]), 0.0)
 
 
+@pytest.mark.slow
 def test_interaction_forces_do_not_change_total_momentum_rate():
     """Instantaneous check in an arbitrary in-tube state: d/dt of the total momentum
     equals the external forces alone (zero when they are switched off)."""
@@ -67,6 +69,7 @@ def test_interaction_forces_do_not_change_total_momentum_rate():
     assert abs(float(ang_rate)) < 1e-8 * float(p.launch.force)
 
 
+@pytest.mark.slow
 def test_agrees_with_an_independent_absolute_coordinate_model():
     """Plain numpy, absolute coordinates, DOP853 at rtol 1e-9 vs the JAX RK4 rollout.
 

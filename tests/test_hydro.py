@@ -89,6 +89,7 @@ def test_bad_tables_get_one_line_naming_the_file_and_row(tmp_path, capsys, text,
     assert str(path) in err and needle in err and "\n" not in err
 
 
+@pytest.mark.slow
 def test_monotone_cubic_is_c1_monotone_and_differentiable():
     a = np.array([-30.0, -10.0, 0.0, 5.0, 20.0, 40.0])
     cn = np.array([-1.0, -0.5, 0.0, 0.05, 0.9, 1.0])  # monotone data
@@ -108,6 +109,7 @@ def test_monotone_cubic_is_c1_monotone_and_differentiable():
     )
 
 
+@pytest.mark.slow
 def test_default_law_as_a_table_reproduces_the_default_rollout(tmp_path):
     a, cn = hydro.default_law_table(1.2, step_deg=0.25)
     path = _write(tmp_path / "cn.csv", a, {"cn": cn})
@@ -119,6 +121,7 @@ def test_default_law_as_a_table_reproduces_the_default_rollout(tmp_path):
         assert np.max(np.abs(ya - yb) / np.where(span > 0, span, 1)) < 1e-6
 
 
+@pytest.mark.slow
 def test_gradients_through_the_table_are_finite_and_match_fd(tmp_path):
     from sepjax import kinematics as kin
     from sepjax.integrate import rollout
@@ -139,6 +142,7 @@ def test_gradients_through_the_table_are_finite_and_match_fd(tmp_path):
     assert np.isfinite(g) and g == pytest.approx(fd, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_a_relative_table_path_follows_the_config_and_written_configs_find_it(
     tmp_path, monkeypatch
 ):

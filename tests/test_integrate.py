@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from conftest import SHORT, assert_same_program_results, make_params
 
 from sepjax import integrate
@@ -28,6 +29,7 @@ def _window(params, y0, dt, t_span):
     return run(y0, dt)
 
 
+@pytest.mark.slow
 def test_rk4_fourth_order_on_a_window_without_switching():
     params = make_params('sim.contact="hard"', "sim.duration=0.6")
     tr = integrate.simulate(params).trajectory
@@ -59,6 +61,7 @@ def test_rk4_fourth_order_on_a_window_without_switching():
     assert np.all((orders > 3.5) & (orders < 4.5)), (errors, orders)
 
 
+@pytest.mark.slow
 def test_smooth_mode_converges_to_hard_mode():
     hard = integrate.simulate(make_params('sim.contact="hard"')).metrics
     n = 20
@@ -102,6 +105,7 @@ def test_saved_samples_span_the_run():
     assert set(np.unique(np.asarray(tr.stage))) == {1, 2}
 
 
+@pytest.mark.slow
 def test_simulate_in_segments_is_the_whole_rollout_with_or_without_a_bar():
     p = make_params("sim.duration=0.65")  # 650 blocks: calls of integrate.SEGMENT = 500 and 150
     whole = integrate.compiled_rollout(p, tuple(jnp.asarray(v) for v in mx.DEFAULT_TEMPERATURE))
@@ -129,6 +133,7 @@ def test_another_run_length_reuses_simulates_programs_and_ends_where_it_should()
     assert_same_program_results(a, type(b)(*(np.asarray(y)[:601] for y in b)))
 
 
+@pytest.mark.slow
 def test_a_branching_step_gives_the_select_forms_results(short_params):
     """``simulate`` runs only each step's own stage (``branch``); the select form,
     which batches run, computes both and selects. On the short smooth case, whose
@@ -146,6 +151,7 @@ def test_a_branching_step_gives_the_select_forms_results(short_params):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-12, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_exact_slots_give_the_padded_layouts_results():
     """An integer count builds the program for exactly its gaskets (20 slots by
     default, not the 40 every layout was padded to before): on the default case

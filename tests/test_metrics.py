@@ -48,6 +48,7 @@ def _two_high_passes(force, stage, gain):
     return h2[stage[launch:] == 2]
 
 
+@pytest.mark.slow
 def test_the_vibration_load_is_the_rms_of_the_twice_high_passed_wall_force():
     """At save_every = 1 the saved forces are the ones the metrics fold in: the RMS of
     their high-pass over stage 2 from the trajectory equals the in-rollout value."""
@@ -72,6 +73,7 @@ def test_the_vibration_load_is_the_rms_of_the_twice_high_passed_wall_force():
     assert mx.SCALAR_OF["vibration_load_N"](m) == max(m.vibration_left, m.vibration_right)
 
 
+@pytest.mark.slow
 def test_the_vibration_load_has_the_derivative_of_central_differences():
     import jax
 

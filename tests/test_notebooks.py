@@ -21,6 +21,7 @@ def test_every_notebook_has_expectations():
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+@pytest.mark.slow
 def test_notebook_runs_and_shows_its_results(path, tmp_path, monkeypatch):
     nb = jupytext.read(path)
     monkeypatch.setenv("SEPJAX_NOTEBOOK_SMALL", "1")

@@ -15,6 +15,7 @@ def setup(short_params):
     return ob.with_mode(short_params, "smooth"), ob.baseline(short_params, 0.5)
 
 
+@pytest.mark.slow
 def test_smooth_maxima_tend_to_the_hard_maxima_as_the_temperature_falls(short_params):
     m_hard = integrate.simulate(short_params).metrics
     gaps_p, gaps_f = [], []
@@ -30,6 +31,7 @@ def test_smooth_maxima_tend_to_the_hard_maxima_as_the_temperature_falls(short_pa
     assert gaps_p[-1] < 2e-3 and gaps_f[-1] < 2e-3
 
 
+@pytest.mark.slow
 def test_baseline_scores_one_in_both_modes(short_params):
     d0 = dz.of_params(short_params)
     for contact in ("smooth", "hard"):
@@ -50,6 +52,7 @@ DESIGNS = [
 # --evaluate passes them; weakly typed floats would compile another): one worker.
 @pytest.mark.xdist_group("objective-gradient")
 @pytest.mark.parametrize("design", DESIGNS)
+@pytest.mark.slow
 def test_gradient_matches_central_finite_differences(setup, design):
     params, obj = setup
     t, g = ob.value_and_grad_jit(dz.Design(*np.asarray(design, np.float64)), params, obj)
@@ -76,6 +79,7 @@ def test_gradient_matches_central_finite_differences(setup, design):
 
 
 @pytest.mark.xdist_group("objective-gradient")
+@pytest.mark.slow
 def test_reverse_mode_through_the_checkpointed_scan_equals_forward_mode(setup):
     params, obj = setup
     d = dz.Design(*np.array([7e5, 18.6, 0.15]))  # float64, as the other gradient tests
@@ -85,6 +89,7 @@ def test_reverse_mode_through_the_checkpointed_scan_equals_forward_mode(setup):
         np.testing.assert_allclose(getattr(g_rev, name), getattr(g_fwd, name), rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_penalties_grow_with_negative_clearance_and_a_gasket_past_the_exit(short_params):
     p = ob.with_mode(short_params, "hard")
     obj = ob.baseline(short_params, 0.5, contact="hard")
@@ -103,6 +108,7 @@ def test_objective_weight_is_validated():
         ob.Objective(1.5, 1.0, 1.0, 1.0, 1.0)
 
 
+@pytest.mark.slow
 def test_default_temperature_is_used_by_plain_simulate(short_params):
     m = integrate.simulate(short_params).metrics
     assert np.isfinite(float(m.soft_pitch)) and float(m.stage2_duration) > 0

@@ -35,6 +35,7 @@ W05 = pytest.mark.xdist_group("w05")
 
 
 @W05
+@pytest.mark.slow
 def test_final_integer_design_is_within_one_percent_of_the_best_grid_point(w05, short_params):
     result = json.loads((w05 / "result.json").read_text())
     setup, _ = loop.prepare(short_params, [0.5])
@@ -59,6 +60,7 @@ def test_final_integer_design_is_within_one_percent_of_the_best_grid_point(w05, 
 
 
 @W05
+@pytest.mark.slow
 def test_outputs_are_complete_and_best_toml_reproduces_the_result(w05, tmp_path):
     rows = list(csv.DictReader(open(w05 / "history.csv")))
     assert list(rows[0]) == list(loop.HISTORY_COLUMNS)
@@ -87,6 +89,7 @@ def test_outputs_are_complete_and_best_toml_reproduces_the_result(w05, tmp_path)
 
 
 @W05
+@pytest.mark.slow
 def test_a_second_step_does_not_recompile(short_params):
     setup, _ = loop.prepare(short_params, [0.5])
     state = loop.initial_state(setup)
@@ -98,6 +101,7 @@ def test_a_second_step_does_not_recompile(short_params):
 
 
 @W05
+@pytest.mark.slow
 def test_a_non_finite_step_leaves_the_design_and_the_adam_state_unchanged(short_params):
     import jax
 
@@ -115,6 +119,7 @@ def test_a_non_finite_step_leaves_the_design_and_the_adam_state_unchanged(short_
 
 # --evaluate compiles the objective tests' value_and_grad program: share their worker.
 @pytest.mark.xdist_group("objective-gradient")
+@pytest.mark.slow
 def test_evaluate_prints_j_and_the_physical_gradient(capsys, short_params):
     assert run("--weight", "0.5", "--evaluate", "--json") == 0
     out = json.loads(capsys.readouterr().out)
@@ -160,6 +165,7 @@ def test_bad_arguments_get_one_line_and_exit_2(capsys, argv, message):
 
 
 @W05
+@pytest.mark.slow
 def test_ctrl_c_keeps_the_best_design_and_resume_continues(tmp_path, monkeypatch):
     out = tmp_path / "run"
     real = loop.advance
@@ -194,6 +200,7 @@ def test_ctrl_c_keeps_the_best_design_and_resume_continues(tmp_path, monkeypatch
 
 
 @W05  # after the w05 run, so the subprocess finds its programs in the persistent cache
+@pytest.mark.slow
 def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "optimize", "--weight", "0.5", "--steps", "400",
@@ -226,6 +233,7 @@ def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
 
 
 @pytest.mark.xdist_group("distributed")  # with the run's two-process twin
+@pytest.mark.slow
 def test_pareto_front_stiffness_rises_from_the_load_end_to_the_pitch_end(pareto):
     out = pareto
     rows = list(csv.DictReader(open(out / "pareto.csv")))
@@ -236,6 +244,7 @@ def test_pareto_front_stiffness_rises_from_the_load_end_to_the_pitch_end(pareto)
 
 
 @W05
+@pytest.mark.slow
 def test_resumed_config_matches_the_original(w05, short_params):
     base, _ = prepare(Config.load(w05 / "config.toml"))
     assert float(base.uuv.thrust) == float(short_params.uuv.thrust)

@@ -59,6 +59,7 @@ def test_a_step_past_the_rk4_bound_is_refused_with_the_bound():
     assert "all 20 gaskets" in msg and "\n" not in msg
 
 
+@pytest.mark.slow
 def test_the_rk4_bound_separates_stable_from_unstable_steps():
     """Below the bound the stiff layout stays finite; at twice it, it blows up.
 
@@ -80,6 +81,7 @@ def test_the_rk4_bound_separates_stable_from_unstable_steps():
     assert not bool(simulate(_with_dt(p, 2.0 * bound)).ok)
 
 
+@pytest.mark.slow
 def test_import_changes_no_jax_setting_and_32_bit_mode_fails_with_one_line():
     import subprocess
     import sys
@@ -104,6 +106,7 @@ def _graded_forms(p):
             f"gaskets.stiffness_right={float(g.stiffness)}", "gaskets.positions=" + str(pos))  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_graded_layout_written_out_uniformly_runs_the_uniform_layout():
     """Per-gasket lists equal to the uniform values give the uniform run, every state
     within 1e-12 of its range (hard contact: a switch would show any difference)."""
@@ -118,6 +121,7 @@ def test_a_graded_layout_written_out_uniformly_runs_the_uniform_layout():
     assert np.max(np.abs(y1 - y0) / scale) < 1e-12
 
 
+@pytest.mark.slow
 def test_each_wall_and_gasket_carries_its_own_stiffness():
     import jax.numpy as jnp
 
@@ -150,6 +154,7 @@ def test_bad_per_gasket_lists_are_one_line_naming_the_key_and_index(override, me
     assert str(e.value).startswith(message) and "\n" not in str(e.value)
 
 
+@pytest.mark.slow
 def test_a_graded_config_is_written_back_runnable():
     from sepjax.config import Config, as_run
 

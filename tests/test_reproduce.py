@@ -22,6 +22,7 @@ def test_regions_split_bottom_middle_top_as_the_issue_says():
     assert reproduce.regions(v) == (1.0, 4.5, 8.0)
 
 
+@pytest.mark.slow
 def test_reproduce_writes_every_file(tmp_path):
     out = tmp_path / "paper"
     assert cli.main(["reproduce", *SETS, "--out", str(out)]) == 0
@@ -45,6 +46,7 @@ def test_reproduce_writes_every_file(tmp_path):
 
 
 @pytest.mark.parametrize("config", [None, "configs/paper_match.toml"])
+@pytest.mark.slow
 def test_calibrated_sets_show_the_papers_trade_off(config, tmp_path):
     """The acceptance of the fidelity issue, on the full runs (MODEL.md §12).
 

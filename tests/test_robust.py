@@ -18,6 +18,7 @@ from sepjax.config import Config, ConfigError
 pytestmark = pytest.mark.xdist_group("w05")
 
 
+@pytest.mark.slow
 def test_cvar_at_level_zero_is_the_mean_and_at_09_the_mean_of_the_worst_tenth():
     j = jnp.asarray(np.random.default_rng(0).normal(size=40))
     assert float(robust.cvar(j, 0.0)) == pytest.approx(float(jnp.mean(j)), abs=1e-14)
@@ -50,6 +51,7 @@ def _design(base):
                      float(base.gaskets.spacing)])  # fmt: skip
 
 
+@pytest.mark.slow
 def test_zero_width_conditions_give_the_nominal_j(case):
     cfg, base, setup = case
     speed = float(base.uuv.speed)
@@ -65,6 +67,7 @@ def test_zero_width_conditions_give_the_nominal_j(case):
     assert values[0] == pytest.approx(float(nominal.objective), rel=1e-12, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_sampled_j_equals_configs_built_one_by_one_and_cvar_is_their_worst_tenth(case):
     """The batch outside the optimiser: each condition as its own config, trimmed there."""
     cfg, base, setup = case
@@ -84,6 +87,7 @@ def test_sampled_j_equals_configs_built_one_by_one_and_cvar_is_their_worst_tenth
     assert float(robust.cvar(jnp.asarray(own), 0.75)) == pytest.approx(top[:2].mean(), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_robust_design_beats_the_nominal_optimum_in_the_tail(tmp_path, w05):
     """Speed uniform in 0.5–2 m/s: the robust (CVaR 0.9) design's p90 J on a fresh
     sample is no worse than the nominal optimum's (the w05 run's, ``--nominal``)."""
@@ -115,6 +119,7 @@ def test_robust_design_beats_the_nominal_optimum_in_the_tail(tmp_path, w05):
     assert "[uncertainty]" in (out / "best.toml").read_text()
 
 
+@pytest.mark.slow
 def test_robust_flags_are_checked(tmp_path, capsys):
     from optimize.cli import main
 

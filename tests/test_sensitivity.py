@@ -39,6 +39,7 @@ def _inside(p, value):
     return r is None or r.holds(value)
 
 
+@pytest.mark.slow
 def test_every_derivative_matches_central_differences_of_rebuilt_configs(result):
     """Central differences, or second-order one-sided ones for a key on the edge of its
     range (fin_area = 0): (4 f(p + h) − f(p + 2h) − 3 f(p)) / 2h."""
@@ -69,6 +70,7 @@ def test_every_derivative_matches_central_differences_of_rebuilt_configs(result)
     assert len(plist) >= 35  # every numeric key of the launch, list elements included
 
 
+@pytest.mark.slow
 def test_keys_derived_and_trimmed_are_covered(result):
     p = result["parameters"]
     assert p["tube.length"]["derived"] and p["gaskets.spacing"]["derived"]
@@ -78,6 +80,7 @@ def test_keys_derived_and_trimmed_are_covered(result):
     assert p["gaskets.stiffness"]["kind"] == sensitivity.ELASTICITY
 
 
+@pytest.mark.slow
 def test_elasticity_is_the_scaled_derivative(result):
     k, m = "gaskets.stiffness", "peak_load_N"
     v, d = result["parameters"][k]["value"], result["derivative"][m][k]
@@ -88,6 +91,7 @@ def test_elasticity_is_the_scaled_derivative(result):
     )
 
 
+@pytest.mark.slow
 def test_cli_writes_csv_json_and_one_tornado_per_metric(tmp_path, capsys):
     from sepjax.cli import main
 

@@ -16,6 +16,7 @@ def _rows(path):
     return list(csv.DictReader(open(path)))
 
 
+@pytest.mark.slow
 def test_grid_sweep_writes_the_product_grid_in_full_precision(tmp_path):
     out = tmp_path / "grid"
     argv = ["sweep", *SETS, "--grid", "gaskets.stiffness=2.5e5,1e6", "--grid",
@@ -51,6 +52,7 @@ def test_grid_sweep_writes_the_product_grid_in_full_precision(tmp_path):
     assert by_k[4].get_xlabel() == "gaskets.stiffness [N/m]"
 
 
+@pytest.mark.slow
 def test_monte_carlo_sweep_and_resume(tmp_path):
     out = tmp_path / "mc"
     argv = ["sweep", *SETS, "--samples", "5", "--vary", "uuv.speed=uniform:0.8:1.2",
@@ -66,6 +68,7 @@ def test_monte_carlo_sweep_and_resume(tmp_path):
     assert _rows(out / "sweep.csv") == full
 
 
+@pytest.mark.slow
 def test_a_grid_over_the_contact_mode_equals_one_sweep_per_mode_and_resumes(tmp_path, capsys):
     out = tmp_path / "both"
     argv = ["sweep", *SETS, "--grid", "gaskets.stiffness=5e4,1e6", "--grid",

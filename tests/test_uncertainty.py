@@ -69,6 +69,7 @@ def test_draws_repeat_with_the_seed_and_respect_shapes_and_bounds():
     assert abs(np.std(big["gaskets.stiffness"]) - 0.1) < 0.005
 
 
+@pytest.mark.slow
 def test_apply_sets_scales_and_retrims_like_a_config_file():
     """A condition applied to traced params equals the config with those values."""
     cfg = Config.load(None, list(SHORT))

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from conftest import SHORT
 
 from sepjax import xla_cpu
@@ -42,6 +43,7 @@ def test_the_switch_leaves_xla_flags_alone(monkeypatch):
 _CHILD = """
 import json, sys
 import numpy as np
+import pytest
 from sepjax import cli, xla_cpu
 cli.setup_process()
 from sepjax.case import prepare
@@ -53,6 +55,7 @@ print(json.dumps({"small": xla_cpu.small_loops_active(), "y": np.asarray(r.traje
 """
 
 
+@pytest.mark.slow
 def test_the_commands_path_gives_the_default_paths_results(short_params):
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", xla_cpu.ENV)}
     out = subprocess.run([sys.executable, "-c", _CHILD, *SHORT], env=env, check=True,
