@@ -353,7 +353,9 @@ class Sim(_Leaves):
                        doc="RK4 steps: sim.duration / sim.dt")  # fmt: skip
     save_every: int = key(10, kind=INT, static=True, doc="steps between saved samples; must "
                           "divide the step count", source="—")  # fmt: skip
-    contact: str = key("smooth", kind=STR, static=True, doc='`"smooth"` or `"hard"`', source="—")
+    contact: str = key("hard", kind=STR, static=True, doc='`"hard"` (the paper\'s step '
+                       'switches, the reference) or `"smooth"` (differentiable); the optimiser, '
+                       'calibrate\'s refinement and sensitivity take smooth themselves', source="—")  # fmt: skip
     quadrature_nodes: int = key(16, kind=INT, static=True, doc="Gauss–Legendre nodes over the "
                                 "exposed length", source="—")  # fmt: skip
 

@@ -59,7 +59,8 @@ SHORT = ("sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4")
 
 @pytest.fixture(scope="session")
 def short_params():
-    return make_params(*SHORT)
+    """The short case in smooth contact, the mode the optimiser differentiates."""
+    return make_params(*SHORT, 'sim.contact="smooth"')
 
 
 @pytest.fixture(scope="session")

@@ -105,7 +105,7 @@ def test_hard_mode_momentum_drift_falls_with_the_step():
 
 @pytest.mark.slow
 def test_gradients_with_added_mass_match_finite_differences():
-    p = make_params(*AM, "sim.duration=1.1")
+    p = make_params(*AM, "sim.duration=1.1", 'sim.contact="smooth"')
 
     def pitch(k):
         final = integrate.rollout(p.replace(gaskets=p.gaskets.replace(stiffness=k))).final_state

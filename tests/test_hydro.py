@@ -128,7 +128,9 @@ def test_gradients_through_the_table_are_finite_and_match_fd(tmp_path):
 
     path = tmp_path / "cn.csv"
     path.write_text(open(DATA / "sub_normal_coefficient_synthetic.csv").read())
-    p = make_params("sim.duration=1.2", f'sub.normal_coefficient_table="{path}"')
+    p = make_params(
+        "sim.duration=1.2", f'sub.normal_coefficient_table="{path}"', 'sim.contact="smooth"'
+    )
 
     def pitch_after_exit(k):
         q = p.replace(gaskets=p.gaskets.replace(stiffness=k))

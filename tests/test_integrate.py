@@ -70,7 +70,11 @@ def test_smooth_mode_converges_to_hard_mode():
                           [getattr(hard, v) for v in vib]])  # fmt: skip
     diffs = []
     for k in range(4):
-        p = make_params(f"sim.eps_compression={1e-5 / 10**k}", f"sim.eps_station={5e-3 / 10**k}")
+        p = make_params(
+            'sim.contact="smooth"',
+            f"sim.eps_compression={1e-5 / 10**k}",
+            f"sim.eps_station={5e-3 / 10**k}",
+        )
         m = integrate.simulate(p).metrics
         got = np.concatenate([m.max_comp_left[:n], m.max_comp_right[:n], [m.pitch_sub],
                               [getattr(m, v) for v in vib]])  # fmt: skip

@@ -79,7 +79,7 @@ def test_the_vibration_load_has_the_derivative_of_central_differences():
 
     from sepjax import integrate
 
-    p = make_params(*SHORT)
+    p = make_params(*SHORT, 'sim.contact="smooth"')
 
     def vib(k):
         g = p.gaskets.replace(stiffness=k)
