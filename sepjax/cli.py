@@ -228,11 +228,12 @@ def _trim_cmd(args) -> int:
 
 
 def _warn_coarse(params):
-    from sepjax.params import coarse_step
+    """The warnings a config's Params may earn: a coarse step, a nose out of the tube."""
+    from sepjax.params import coarse_step, nose_out_warning
 
-    msg = coarse_step(params)
-    if msg is not None:
-        print(f"sepjax: warning: {msg}", file=sys.stderr)
+    for msg in (coarse_step(params), nose_out_warning(params)):
+        if msg is not None:
+            print(f"sepjax: warning: {msg}", file=sys.stderr)
 
 
 def _check_dt_cmd(cfg, params) -> int:
@@ -295,12 +296,15 @@ def _simulate_cmd(args) -> int:
         )
         return EXIT_NUMERICAL
     summary = write_run(out, result, params)
+    warnings = _compare_with_hard(out, summary, params) if params.sim.smooth else []
     if not args.no_plots:
         from sepjax import plots as pl
         from sepjax.io import trajectory_arrays
 
         pl.write_all(out, trajectory_arrays(result, params), params)
     _report(summary, out, plots=not args.no_plots)
+    for line in warnings:
+        print(f"sepjax: warning: {line}", file=sys.stderr)
     if summary["valid"]:
         return 0
     for s in summary["strikes"]:
@@ -308,6 +312,28 @@ def _simulate_cmd(args) -> int:
     print(f"sepjax: failed separation (status {summary['status']}); the metrics in "
           f'{out}/summary.json are flagged "valid": false', file=sys.stderr)  # fmt: skip
     return EXIT_FAILED
+
+
+def _compare_with_hard(out: Path, summary: dict, params) -> list[str]:
+    """A smooth run is an approximation: run the same case in hard contact, add each
+    scalar metric's relative difference to summary.json ("smooth_vs_hard"); returns a
+    warning line for each beyond metrics.SMOOTH_HARD_WARN."""
+    from sepjax import metrics as mx
+    from sepjax.files import write_json
+    from sepjax.integrate import simulate
+
+    hard = params.replace(sim=params.sim.replace(contact="hard"))
+    h = mx.summary(simulate(hard).metrics, hard)
+    diffs = {k: mx.relative_difference(summary[k], h[k]) for k in mx.SCALARS}
+    summary["smooth_vs_hard"] = diffs
+    write_json(out / "summary.json", summary)
+    lines = []
+    for k, r in diffs.items():
+        if r is not None and abs(r) > mx.SMOOTH_HARD_WARN:
+            label, unit = mx.SCALAR_LABELS[k]
+            lines.append(f"smooth contact reads {label} {summary[k]:.4g} {unit}, hard "
+                         f"{h[k]:.4g} {unit} ({100 * r:+.1f} %)")  # fmt: skip
+    return lines
 
 
 def strike_line(s: dict) -> str:
@@ -326,16 +352,21 @@ def _report(s: dict, out: Path, *, plots: bool):
     def fmt(v, unit):
         return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.4g} {unit}"
 
+    mode = {"hard": "hard (the paper's step switches, the reference)",
+            "smooth": "smooth (the differentiable approximation; hard is the reference)"}  # fmt: skip
     print(f"wrote {out}/ (trajectory.npz, summary.json, config.toml{', plots' if plots else ''})")
-    print(f"  status                  {s['status']}"
+    print(f"  contact                     {mode[s['contact']]}")
+    print(f"  status                      {s['status']}"
           f"{'' if s['valid'] else ' (a failed separation: the metrics are flagged invalid)'}")  # fmt: skip
-    print(f"  sub-vehicle peak pitch  {fmt(s['pitch_sub_deg'], 'deg')}")
-    print(f"  UUV peak pitch change   {fmt(s['pitch_uuv_deg'], 'deg')}")
-    print(f"  peak gasket load        {fmt(s['peak_load_N'], 'N')}")
-    print(
-        f"  exit time / speed       {fmt(s['exit_time_s'], 's')} / {fmt(s['exit_speed_mps'], 'm/s')}"
-    )
-    print(f"  min clearance           {fmt(s['min_clearance_mm'], 'mm')}")
+    print(f"  sub-vehicle peak pitch      {fmt(s['pitch_sub_deg'], 'deg')}")
+    print(f"  UUV peak pitch change       {fmt(s['pitch_uuv_deg'], 'deg')}")
+    print(f"  peak combined wall load     {fmt(s['peak_load_N'], 'N')} (all gaskets on one wall)")
+    print(f"  peak single-gasket force    {fmt(s['peak_gasket_force_N'], 'N')}")
+    print(f"  vibration load (RMS)        {fmt(s['vibration_load_N'], 'N')} "
+          "(high-passed wall force, larger wall)")  # fmt: skip
+    print(f"  exit time / speed           {fmt(s['exit_time_s'], 's')} / "
+          f"{fmt(s['exit_speed_mps'], 'm/s')}")  # fmt: skip
+    print(f"  min clearance               {fmt(s['min_clearance_mm'], 'mm')}")
 
 
 def _sweep_cmd(args) -> int:
@@ -387,12 +418,13 @@ def _sweep_points(args, sweep, write) -> int:
         points = sweep.grid_points([sweep.parse_grid(g) for g in args.grid])
     cfg = Config.load(args.config, args.overrides)
     params_list = sweep.build(cfg, points)  # a bad key or value fails here, before any output
-    from sepjax.params import coarse_step
+    from sepjax.params import coarse_step, nose_out_warning
 
-    coarse = [m for m in map(coarse_step, params_list) if m is not None]
-    if coarse:
-        print(f"sepjax: warning: {len(coarse)} of {len(points)} points: {coarse[0]}",
-              file=sys.stderr)  # fmt: skip
+    for check in (coarse_step, nose_out_warning):
+        found = [m for m in map(check, params_list) if m is not None]
+        if found:
+            print(f"sepjax: warning: {len(found)} of {len(points)} points: {found[0]}",
+                  file=sys.stderr)  # fmt: skip
     if not write:  # process 0 checks, clears and fills the folder
         table = sweep.run(cfg, points, args.out, chunk=args.chunk, params_list=params_list,
                           write=False)  # fmt: skip
@@ -495,9 +527,13 @@ def _sensitivity_cmd(args) -> int:
     if args.json:
         print(json.dumps(sensitivity.public(r)))
     else:
+        print("elasticities in smooth contact, the three largest of the keys you set "
+              "(derived keys: sensitivity.csv)")  # fmt: skip
         for m in mx.SCALARS:
             best = ", ".join(f"{k} {e:+.3g}" for k, e in sensitivity.top(r, m, 3))
             print(f"  {m:<22s} {best}")
+    for line in sensitivity.smooth_hard_warnings(r):
+        print(f"sepjax: warning: {line}", file=sys.stderr)
     if r["status"] != "ok":
         print(f"sepjax: warning: the smooth-mode run is not a valid separation (status "
               f"{r['status']}); its derivatives describe a failed launch", file=sys.stderr)  # fmt: skip

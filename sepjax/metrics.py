@@ -335,6 +335,21 @@ def status(m: Metrics) -> np.ndarray:
     return np.select([nonfinite, hit, no_exit], [NONFINITE, STRIKE, NO_EXIT], OK)
 
 
+# A smooth-contact metric further than this from its hard-contact value is flagged
+# wherever a user reads it (simulate, sensitivity).
+SMOOTH_HARD_WARN = 0.05
+
+
+def relative_difference(smooth, hard) -> float | None:
+    """(smooth − hard)/|hard|; None where either is missing or not finite, or hard is 0."""
+    if smooth is None or hard is None:
+        return None
+    smooth, hard = float(smooth), float(hard)
+    if not (np.isfinite(smooth) and np.isfinite(hard)) or hard == 0.0:
+        return None
+    return (smooth - hard) / abs(hard)
+
+
 def summary(m: Metrics, params) -> dict:
     """The §9 metrics as summary.json keys (mm, deg, N, s, m/s); n real gaskets only.
 
@@ -345,6 +360,7 @@ def summary(m: Metrics, params) -> dict:
     return {
         "valid": code == OK,
         "status": STATUS[code],
+        "contact": params.sim.contact,
         "pitch_sub_deg": float(np.degrees(m.pitch_sub)),
         "pitch_uuv_deg": float(np.degrees(m.pitch_uuv)),
         "peak_load_N": float(m.peak_load),

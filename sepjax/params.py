@@ -434,6 +434,26 @@ def stiffest_contact(params) -> tuple[float, int]:
 ACCURACY_LIMIT = 0.25
 
 
+# A nose further out of the tube than this at the start is warned of.
+NOSE_OUT_WARN = 1e-3  # m
+
+
+def nose_out_warning(params) -> str | None:
+    """A one-line warning when the sub-vehicle's nose starts out of the tube, else None.
+
+    The model runs (the exposed length is clamped), but it has no hydrodynamics on
+    the sub-vehicle before the launch (MODEL.md §4.6): a body that starts partly
+    in the water is outside what it describes."""
+    s, t = params.sub, params.tube
+    body = float(np.max(s.tail_length + s.head_length))
+    out = body - float(np.min(t.length))
+    if out <= NOSE_OUT_WARN:
+        return None
+    return (f"the sub-vehicle's nose starts {out:.4g} m out of the tube (sub.tail_length + "
+            f"sub.head_length = {body:.4g} m, tube.length = {float(np.min(t.length)):.4g} m); "
+            "the model has no hydrodynamics on it before the launch (MODEL.md §4.6)")  # fmt: skip
+
+
 def coarse_step(params) -> str | None:
     """A one-line warning when sim.dt is stable but too coarse for the contact, else None."""
     omega, _ = stiffest_contact(params)
@@ -448,7 +468,13 @@ def coarse_step(params) -> str | None:
     )
 
 
-DERIVED = ("tube.length", "gaskets.spacing", "uuv.volume")  # in dependency order
+# Each derived default and the keys it follows (``derive``), in dependency order.
+DERIVED_FROM = {
+    "tube.length": ("sub.tail_length", "sub.head_length"),
+    "gaskets.spacing": ("tube.length", "gaskets.first", "gaskets.count"),
+    "uuv.volume": ("uuv.mass", "sub.mass", "sub.volume", "env.rho"),
+}
+DERIVED = tuple(DERIVED_FROM)
 
 
 def _get(params, key):
@@ -518,12 +544,9 @@ class Params:
 
     def validate(self):
         s, t, g = self.sub, self.tube, self.gaskets
-        check(
-            "sub.radius",
-            s.radius,
-            bool(np.all(s.radius < t.radius)),
-            f"< tube.radius = {show(t.radius)} m",
-        )
+        if not bool(np.all(s.radius < t.radius)):  # either key may be the one set
+            raise ValueError(f"sub.radius = {show(s.radius)} m and tube.radius = {show(t.radius)} m: "
+                             "the sub-vehicle must be narrower than the tube (sub.radius < tube.radius)")  # fmt: skip
         check(
             "tube.length",
             t.length,

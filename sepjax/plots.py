@@ -248,18 +248,28 @@ def calibration(path: Path, fit: dict):
     save_figure(fig, path)
 
 
-def tornado(path: Path, items, metric: dict):
-    """Tornado chart of one metric: ``items`` [(key label, elasticity)], largest first."""
-    fig, ax = plt.subplots(figsize=(7, 0.38 * max(len(items), 1) + 1.6))
-    y = np.arange(len(items))
-    v = np.array([e for _, e in items], dtype=float)
-    ax.barh(y, v, color=np.where(v >= 0, "tab:red", "tab:blue"))
-    ax.axvline(0.0, color="k", lw=0.8)
-    ax.set_yticks(y, [k for k, _ in items], fontsize=8)
-    ax.invert_yaxis()
-    ax.set_xlabel("elasticity ∂ln m/∂ln p (per unit of p where marked)")
+def tornado(path: Path, items, metric: dict, derived=()):
+    """Tornado chart of one metric: ``items`` [(key label, elasticity)] of the keys a
+    user sets, largest first; ``derived`` (the same for derived defaults) in a panel
+    of its own below, since those keys move with the ones they derive from."""
+    panels = [(items, "keys you set")] + ([(derived, "derived keys")] if derived else [])
+    heights = [max(len(p), 1) for p, _ in panels]
+    fig, axes = plt.subplots(len(panels), 1, squeeze=False, height_ratios=heights,
+                             figsize=(8, 0.45 * sum(heights) + 1.9 + 0.6 * (len(panels) - 1)))  # fmt: skip
+    for ax, (rows, what) in zip(axes[:, 0], panels):
+        y = np.arange(len(rows))
+        v = np.array([e for _, e in rows], dtype=float)
+        ax.barh(y, v, color=np.where(v >= 0, "tab:red", "tab:blue"))
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_yticks(y, [k for k, _ in rows], fontsize=8)
+        ax.invert_yaxis()
+        ax.set_ylabel(what, fontsize=8)
+        ax.grid(alpha=0.3, axis="x")
+    axes[-1, 0].set_xlabel("elasticity ∂ln m/∂ln p (per unit of p where marked)")
     value = "n/a" if metric["value"] is None else f"{metric['value']:.4g} {metric['unit']}"
-    ax.set_title(f"{metric['label']} ({value}): the {len(items)} largest", fontsize=10)
-    ax.grid(alpha=0.3, axis="x")
+    hard = metric.get("hard_value")
+    hard = "" if hard is None else f"; hard contact {hard:.4g} {metric['unit']}"
+    fig.suptitle(f"{metric['label']}\n(smooth contact {value}{hard}): the {len(items)} largest",
+                 fontsize=10)  # fmt: skip
     fig.tight_layout()
     save_figure(fig, path)

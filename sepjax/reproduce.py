@@ -113,6 +113,11 @@ def _peak(res, i, name):
     return float(v[st == 2].max())
 
 
+def case_name(case: str, n: int, k: float) -> str:
+    """A run of CASES as the report names it: "Case 1, n = 20, k_e = 2.5e5"."""
+    return f"Case {case}, n = {n}, k_e = {k:.3g}".replace("e+0", "e")
+
+
 def _verdict(ok):
     return "holds" if ok else "does not hold"
 
@@ -148,12 +153,13 @@ def check_findings(summaries, res, params) -> list[dict]:
     def distribution(side, shape, claim):
         """A finding on the bottom/middle/top means of one side's maximum compressions."""
         thirds = [regions(np.asarray(summaries[i][f"max_compression_{side}_mm"])) for i in c1 + c2]
+        names = [case_name(*CASES[i]) for i in c1 + c2]
         return {
             "where": "§4.2, Fig. 8; §4.3, Fig. 12",
             "claim": claim,
             "holds": all(shape(*r) for r in thirds),
             "numbers": "bottom/middle/top means: "
-            + "; ".join(f"{b:.3g}/{m:.3g}/{t:.3g} mm" for b, m, t in thirds),
+            + "; ".join(f"{c}: {b:.3g}/{m:.3g}/{t:.3g} mm" for c, (b, m, t) in zip(names, thirds)),
         }
 
     f = []

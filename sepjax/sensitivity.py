@@ -31,7 +31,7 @@ from sepjax.config import KEYS, Config
 from sepjax.integrate import rollout
 from sepjax.keypath import KeyPath
 from sepjax.keys import LIST, NUM, TRIM
-from sepjax.params import DERIVED
+from sepjax.params import DERIVED, DERIVED_FROM
 
 # Integration settings are numerics, not the launch: no sensitivities to them.
 SKIPPED_SECTIONS = ("sim", "sepjax")
@@ -53,9 +53,17 @@ class Parameter:
 
     @property
     def label(self) -> str:
-        if self.kind == ELASTICITY:
-            return str(self.path)
-        return f"{self.path} (per {'deg' if self.path.degrees else self.unit or 'unit'})"
+        text = str(self.path)
+        if self.kind != ELASTICITY:
+            text += f" (per {'deg' if self.path.degrees else self.unit or 'unit'})"
+        if self.derived:
+            text += f"\n(derived from {', '.join(self.derived_from)})"
+        return text
+
+    @property
+    def derived_from(self) -> tuple[str, ...]:
+        """The keys a derived default follows (params.DERIVED_FROM); () for a set key."""
+        return DERIVED_FROM[self.path.key] if self.derived else ()
 
 
 def parameters(cfg: Config, params) -> list[Parameter]:
@@ -143,11 +151,22 @@ def elasticities(plist, values, jac):
     return np.where(np.isfinite(values) & (values != 0), e, np.nan)
 
 
+def hard_values(params) -> np.ndarray:
+    """The (M,) scalar metrics of ``params`` run in hard contact (the reference)."""
+    from sepjax.integrate import simulate
+
+    hard = params.replace(sim=params.sim.replace(contact="hard"))
+    m = simulate(hard).metrics
+    return np.array([float(mx.SCALAR_OF[k](m)) for k in mx.SCALARS])
+
+
 def run(cfg: Config) -> dict:
-    """The sensitivity.json dictionary of ``cfg``."""
+    """The sensitivity.json dictionary of ``cfg``: smooth-mode values and derivatives,
+    each metric's hard-mode value beside its smooth one."""
     t0 = time.perf_counter()
     plist, values, jac, status, params = jacobian(cfg)
     e = elasticities(plist, values, jac)
+    hard = hard_values(params)
 
     def num(v):
         v = float(v)
@@ -157,11 +176,23 @@ def run(cfg: Config) -> dict:
         "contact": "smooth",
         "status": mx.STATUS[status],
         "metrics": {
-            k: {"value": num(v), "unit": mx.SCALAR_LABELS[k][1], "label": mx.SCALAR_LABELS[k][0]}
-            for k, v in zip(mx.SCALARS, values)
+            k: {
+                "value": num(v),
+                "hard_value": num(h),
+                "smooth_vs_hard": mx.relative_difference(float(v), float(h)),
+                "unit": mx.SCALAR_LABELS[k][1],
+                "label": mx.SCALAR_LABELS[k][0],
+            }
+            for k, v, h in zip(mx.SCALARS, values, hard)
         },  # fmt: skip
         "parameters": {
-            str(p.path): {"value": p.value, "unit": p.unit, "kind": p.kind, "derived": p.derived}
+            str(p.path): {
+                "value": p.value,
+                "unit": p.unit,
+                "kind": p.kind,
+                "derived": p.derived,
+                "derived_from": list(p.derived_from),
+            }
             for p in plist
         },  # fmt: skip
         "derivative": {
@@ -177,26 +208,49 @@ def run(cfg: Config) -> dict:
     }
 
 
-def top(result: dict, metric: str, n: int = 10) -> list[tuple[str, float]]:
-    """The ``n`` keys of largest |elasticity| for ``metric``: (label, value), largest first."""
-    labels = {str(p.path): p.label for p in result["_plist"]}
-    row = [(labels[k], v) for k, v in result["elasticity"][metric].items() if v is not None]
+def top(
+    result: dict, metric: str, n: int = 10, *, derived: bool = False
+) -> list[tuple[str, float]]:
+    """The ``n`` keys of largest |elasticity| for ``metric``: (label, value), largest
+    first; the keys a user sets, or with ``derived`` the derived defaults (each
+    moves with the keys it derives from, so it is no design lever of its own)."""
+    labels = {str(p.path): p.label for p in result["_plist"] if p.derived == derived}
+    row = [(labels[k], v) for k, v in result["elasticity"][metric].items()
+           if v is not None and k in labels]  # fmt: skip
     return sorted(row, key=lambda kv: -abs(kv[1]))[:n]
 
 
+def smooth_hard_warnings(result: dict) -> list[str]:
+    """One line per metric whose smooth value is more than metrics.SMOOTH_HARD_WARN from its hard one."""
+    out = []
+    for k, info in result["metrics"].items():
+        r = info["smooth_vs_hard"]
+        if r is not None and abs(r) > mx.SMOOTH_HARD_WARN:
+            out.append(f"{k}: smooth {info['value']:.4g} against hard {info['hard_value']:.4g} "
+                       f"{info['unit']} ({100 * r:+.1f} %); its derivatives are smooth contact's")  # fmt: skip
+    return out
+
+
+def _num_cell(v) -> str:
+    return "" if v is None else repr(v)
+
+
 def csv_text(result: dict) -> str:
-    """sensitivity.csv: one row per metric, one column per key, elasticities."""
+    """sensitivity.csv: one row per metric (its smooth and hard value), one column per
+    key, elasticities; a row ``derived_from`` names what each derived key follows."""
     import csv
     import io
 
     keys = list(result["parameters"])
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["metric", "unit", "value", *keys])
-    w.writerow(["kind", "", "", *(result["parameters"][k]["kind"] for k in keys)])
+    par = result["parameters"]
+    w.writerow(["metric", "unit", "value", "hard_value", *keys])
+    w.writerow(["kind", "", "", "", *(par[k]["kind"] for k in keys)])
+    w.writerow(["derived_from", "", "", "", *(" ".join(par[k]["derived_from"]) for k in keys)])
     for m, info in result["metrics"].items():
         row = result["elasticity"][m]
-        w.writerow([m, info["unit"], repr(info["value"]),
+        w.writerow([m, info["unit"], _num_cell(info["value"]), _num_cell(info["hard_value"]),
                     *("" if row[k] is None else repr(row[k]) for k in keys)])  # fmt: skip
     return buf.getvalue()
 
@@ -217,7 +271,8 @@ def write(out, result: dict, *, plots: bool = True) -> list[str]:
 
         for m in result["metrics"]:
             name = f"tornado_{m}.png"
-            pl.tornado(out / name, top(result, m), result["metrics"][m])
+            pl.tornado(out / name, top(result, m), result["metrics"][m],
+                       derived=top(result, m, derived=True))  # fmt: skip
             names.append(name)
     return names
 

@@ -109,12 +109,14 @@ def _fmt(point):
 
 
 def rows(points, result: batch.BatchResult, params_list) -> list[dict]:
-    """sweep.csv rows: the point's keys, the scalar summary keys, then status."""
+    """sweep.csv rows: the point's keys, the scalar summary keys, the contact mode, then
+    status."""
     out = []
     for i, point in enumerate(points):
         s = mx.summary(result.sample(i), params_list[i])
         row = dict(point)
         row.update({k: s[k] for k in METRIC_KEYS})
+        row["contact"] = s["contact"]
         row["status"] = batch.STATUS[int(result.status[i])]
         row["strikes"] = ";".join(x["kind"] for x in s["strikes"])
         out.append(row)
@@ -132,10 +134,10 @@ def _cell(v):
 def write_csv(path: Path, keys: list[str], table: list[dict]) -> None:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    cols = [*keys, *METRIC_KEYS, "status", "strikes"]
+    cols = [*keys, *METRIC_KEYS, "contact", "status", "strikes"]
     w.writerow(cols)
-    for r in table:
-        w.writerow([_cell(r[c]) for c in cols])
+    for r in table:  # rows resumed from a sweep.csv of before the contact column: ""
+        w.writerow([_cell(r.get(c)) for c in cols])
     write_text(path, buf.getvalue())
 
 

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -120,7 +121,10 @@ def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
                        capture_output=True, text=True)  # fmt: skip
     assert r.returncode == 3
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("sepjax:")]
-    assert len(lines) == 1 and "not finite at t = 0.5" in lines[0] and "(stage 2)" in lines[0]
+    # released at 0.5 s, it overflows within steps; in hard contact the runaway state
+    # has already crossed the exit station (stage 3) at its last finite step
+    assert len(lines) == 1 and "not finite at t = 0.5" in lines[0]
+    assert re.search(r"\(stage [23]\)", lines[0]), lines[0]
     assert "last finite state" in lines[0]
     assert not out.exists()  # nothing untrustworthy is written
 

@@ -30,7 +30,12 @@ def error(*overrides, text=None):
         ("gaskets.count=1", "gaskets.count = 1.0: must be >= 2"),
         ("gaskets.max_count=10", "gaskets.count = 20.0: must be <= gaskets.max_count = 10"),
         ("gaskets.spacing=0.3", "every gasket sits inside the tube"),
-        ("sub.radius=0.33", "sub.radius = 0.33: must be < tube.radius = 0.324642 m"),
+        (
+            "sub.radius=0.33",
+            "sub.radius = 0.33 m and tube.radius = 0.324642 m: the sub-vehicle "
+            "must be narrower than the tube (sub.radius < tube.radius)",
+        ),
+        ("tube.radius=0.30", "sub.radius = 0.304642 m and tube.radius = 0.3 m"),
         ('uuv.mass="heavy"', "uuv.mass = 'heavy': must be a number"),
         ("gaskets.count=2.5", "gaskets.count = 2.5: must be an integer"),
         ('sim.contact="soft"', "sim.contact = 'soft': must be 'smooth' or 'hard'"),

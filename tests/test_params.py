@@ -168,3 +168,12 @@ def test_a_graded_config_is_written_back_runnable():
     again = Config({s: t for s, t in as_run(p).items()}).build().gaskets
     for name in ("stiffness", "stiffness_right", "positions"):
         np.testing.assert_array_equal(getattr(again, name), getattr(p.gaskets, name))
+
+
+def test_a_nose_out_of_the_tube_at_the_start_is_warned_of_in_one_line():
+    from sepjax.params import nose_out_warning
+
+    assert nose_out_warning(make_params()) is None  # nose flush with the exit
+    msg = nose_out_warning(make_params("sub.head_length=4.0", "tube.length=3.2"))
+    assert msg.startswith("the sub-vehicle's nose starts 1.687 m out of the tube")
+    assert "tube.length = 3.2 m" in msg and "\n" not in msg

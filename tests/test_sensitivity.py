@@ -6,7 +6,7 @@ import json
 import jax
 import numpy as np
 import pytest
-from conftest import SHORT
+from conftest import SHORT, make_params
 
 from sepjax import batch, sensitivity
 from sepjax import metrics as mx
@@ -81,6 +81,22 @@ def test_keys_derived_and_trimmed_are_covered(result):
 
 
 @pytest.mark.slow
+def test_derived_keys_are_ranked_apart_from_the_keys_a_user_sets(result):
+    derived = {"tube.length", "gaskets.spacing", "uuv.volume"}
+    for m in mx.SCALARS:
+        set_keys = [label for label, _ in sensitivity.top(result, m, 1000)]
+        apart = [
+            label.split("\n")[0] for label, _ in sensitivity.top(result, m, 1000, derived=True)
+        ]
+        assert not derived & set(set_keys) and set(apart) <= derived, m
+    p = result["parameters"]["tube.length"]
+    assert p["derived"] and p["derived_from"] == ["sub.tail_length", "sub.head_length"]
+    assert sensitivity.top(result, "pitch_sub_deg", 3, derived=True)[0][0].startswith(
+        "uuv.volume\n(derived from uuv.mass"
+    )
+
+
+@pytest.mark.slow
 def test_elasticity_is_the_scaled_derivative(result):
     k, m = "gaskets.stiffness", "peak_load_N"
     v, d = result["parameters"][k]["value"], result["derivative"][m][k]
@@ -98,12 +114,25 @@ def test_cli_writes_csv_json_and_one_tornado_per_metric(tmp_path, capsys):
     out = tmp_path / "s"
     args = ["sensitivity", *sum((["--set", s] for s in SHORT), []), "--out", str(out), "--json"]
     assert main(args) == 0
-    printed = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    printed, printed_err = json.loads(captured.out), captured.err
     written = json.loads((out / "sensitivity.json").read_text())
     assert printed["elasticity"] == written["elasticity"]
     rows = (out / "sensitivity.csv").read_text().splitlines()
-    assert rows[0].split(",")[:3] == ["metric", "unit", "value"]
-    assert len(rows) == 2 + len(mx.SCALARS)
+    assert rows[0].split(",")[:4] == ["metric", "unit", "value", "hard_value"]
+    assert rows[2].startswith("derived_from,") and len(rows) == 3 + len(mx.SCALARS)
+    # each metric's hard-contact value, beside the smooth one, is a hard simulate's
+    from sepjax.integrate import simulate
+
+    hard = simulate(make_params(*SHORT)).metrics  # hard contact, the default
+    for k in mx.SCALARS:
+        info = written["metrics"][k]
+        assert info["hard_value"] == pytest.approx(float(mx.SCALAR_OF[k](hard)), rel=1e-12), k
+        assert info["smooth_vs_hard"] == pytest.approx(
+            (info["value"] - info["hard_value"]) / abs(info["hard_value"]), rel=1e-9
+        )
+    # smooth contact reads the right wall's total variation 24 % low: the CLI says so
+    assert any("load_fluctuation_N: smooth" in x for x in printed_err.splitlines())
     import matplotlib.image as mpimg
 
     for k in mx.SCALARS:
