@@ -1,6 +1,9 @@
-"""``python -m optimize``: tune the gasket design (k_e, n, Δl) against J (MODEL.md §9).
+"""python -m optimize: tune the gasket design against J (MODEL.md §9): the uniform
+layout (k_e, n, Δl), or with --layout graded a stiffness per gasket and per wall and
+free positions under the constraints of the config's [design] table.
 
 python -m optimize [CONFIG] --weight W --steps N --out DIR [--set section.key=value ...]
+python -m optimize [CONFIG] --weight W --layout graded [--vibration-weight V] --out DIR
 python -m optimize [CONFIG] --weight W --evaluate [--design stiffness=..,count=..,spacing=..] [--json]
 python -m optimize [CONFIG] --pareto K --steps N --out DIR
 python -m optimize --resume DIR [--steps N]
@@ -357,7 +360,8 @@ def _finish(out, s, setup, state, interrupted, *, plots=True, write=True):
     if plots:
         from optimize import plots as pl
 
-        pl.history_plots(out, state.history, hard=_hard_marks(state, tried[0], results[0]))
+        pl.history_plots(out, state.history, hard=_hard_marks(state, tried[0], results[0]),
+                         final=results[0]["design"])  # fmt: skip
     print(f"wrote {out}/")
 
 

@@ -18,16 +18,20 @@ def _plt():
     return plt
 
 
-def history_plots(out: Path, history, hard: list | None = None):
+def history_plots(out: Path, history, hard: list | None = None, final: dict | None = None):
     """objective.png (smooth J, P/P₀, F/F₀ against step, with ``hard``: (step,
     hard-mode J, label) marks of integer designs) and design.png (k_e, n, Δl
-    against step). Returns the two figures (None without a history)."""
+    against step, with ``final``, the returned design's {stiffness, count,
+    spacing}, marked at the last step). Returns the two figures (None without a
+    history)."""
+    import matplotlib.ticker
+
     plt = _plt()
     h = np.array([r[1:] for r in history if r[0] == 0], dtype=float)
     if len(h) == 0:
         return None
     step = h[:, 0]
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(6.5, 5.2))
     ax.plot(step, h[:, 1], label="J (smooth)")
     ax.plot(step, h[:, 2], "--", label="pitch term P/P₀")
     ax.plot(step, h[:, 3], ":", label="load term F/F₀")
@@ -36,17 +40,27 @@ def history_plots(out: Path, history, hard: list | None = None):
                 if marker != "*" else "k", label=f"{label}, hard mode: J = {j:.4g}")  # fmt: skip
     ax.set_xlabel("step")
     ax.set_ylabel("objective (at the integer count)")
-    ax.legend()
+    # below the axes: inside, the legend covered the load term's curve
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure(fig, out / "objective.png")
 
     fig_j = fig
     fig, axs = plt.subplots(3, 1, figsize=(6, 6), sharex=True)
-    for ax, col, label in zip(axs, (4, 5, 6), ("k_e [N/m]", "n (held)", "Δl [m]")):
-        ax.plot(step, h[:, col], ".-")
+    names = ("stiffness", "count", "spacing")
+    for ax, col, label, name in zip(axs, (4, 5, 6), ("k_e [N/m]", "n (held)", "Δl [m]"), names):
+        ax.plot(step, h[:, col], ".-", label="Adam (smooth)")
+        if final is not None:
+            ax.plot(step[-1], final[name], "*", ms=12, color="k",
+                    label=f"returned design: {final[name]:.4g}")  # fmt: skip
+            ax.legend(fontsize=7, loc="best")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+    n = h[:, 5]
+    if np.ptp(n) == 0:  # a held count: one integer, not a magnified ±0.1 axis
+        axs[1].set_ylim(n[0] - 1.5, n[0] + 1.5)
+    axs[1].yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     axs[0].set_yscale("log")
     axs[-1].set_xlabel("step")
     fig.tight_layout()

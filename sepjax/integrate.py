@@ -285,8 +285,9 @@ def simulate(params, *, temperature=None, progress: bool = False) -> Result:
     ``rollout(…, branch=True)``, SEGMENT saved blocks per call; the same Result to
     rounding (other programs, 1e-12 relative).
 
-    With ``progress`` a tqdm bar shows the steps done once the run has taken
-    more than two seconds; with or without it the programs are the same.
+    With ``progress`` a tqdm bar shows the steps done (and, until the first segment
+    is back, that the program is being compiled); with or without it the programs
+    are the same.
     """
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     temperature = tuple(jnp.asarray(v, jnp.float64) for v in temperature)
@@ -297,7 +298,10 @@ def simulate(params, *, temperature=None, progress: bool = False) -> Result:
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=params.sim.n_steps, unit="step", delay=2.0, desc="simulate", leave=False)
+        # The first segment carries the compile (seconds; the run is milliseconds a
+        # segment), so the bar says so rather than sitting at 0 % then leaping.
+        bar = tqdm(total=params.sim.n_steps, unit="step", desc="simulate", leave=False)
+        bar.set_postfix_str("compiling or loading the program", refresh=True)
     try:
         carry, parts = _begin(q), []
         for lo in range(0, n_chunks, SEGMENT):
@@ -306,6 +310,7 @@ def simulate(params, *, temperature=None, progress: bool = False) -> Result:
             parts.append((buf, n))
             if bar is not None:
                 jax.block_until_ready(carry.k)
+                bar.set_postfix_str("", refresh=False)
                 bar.update(n * every)
         last = _last(carry, q)
 

@@ -29,7 +29,7 @@ STRIKE_TIMES = ("wall_time", "lip_time", "bottom_time", "return_time")
 SCALAR_LABELS = {
     "pitch_sub_deg": ("sub-vehicle peak pitch", "deg"),
     "pitch_uuv_deg": ("UUV peak pitch change", "deg"),
-    "peak_load_N": ("peak combined gasket load", "N"),
+    "peak_load_N": ("peak combined wall load (all gaskets on one wall)", "N"),
     "peak_gasket_force_N": ("peak single-gasket force", "N"),
     "load_fluctuation_N": ("right-wall load, total variation", "N"),
     "vibration_load_N": ("vibration load, RMS high-pass wall force (larger wall)", "N"),

@@ -16,6 +16,43 @@ from sepjax import kinematics as kin  # noqa: E402
 from sepjax.files import save_figure  # noqa: E402
 
 STAGE_LINES = {2: "lock released", 3: "exit"}
+LIMIT = {"color": "tab:red", "lw": 0.9, "ls": ":"}  # a physical limit drawn on a plot
+# A metric whose values span less than this fraction of their size is drawn on an
+# axis of that width, with a note, so rounding-level changes do not look large.
+FLAT_SPAN = 0.005
+
+
+def limit_line(ax, y, label, *, above: bool = True):
+    """A horizontal limit at ``y`` with its label at the right end."""
+    ax.axhline(y, **LIMIT)
+    ax.text(1.0, y, f"{label} ", transform=ax.get_yaxis_transform(), ha="right",
+            va="bottom" if above else "top", fontsize=7, color="tab:red")  # fmt: skip
+
+
+def plain_numbers(ax):
+    """Tick labels without matplotlib's offset or scientific multiplier."""
+    for axis in (ax.xaxis, ax.yaxis):
+        f = axis.get_major_formatter()
+        if isinstance(f, matplotlib.ticker.ScalarFormatter):
+            f.set_useOffset(False)
+            f.set_scientific(False)
+
+
+def flat_axis(ax, y) -> bool:
+    """If the finite ``y`` span less than FLAT_SPAN of their size, widen the y axis to
+    that span around them and say so on the plot; returns whether it did."""
+    y = np.asarray(y, float)
+    y = y[np.isfinite(y)]
+    if y.size == 0:
+        return False
+    mid, size = 0.5 * (y.max() + y.min()), np.max(np.abs(y))
+    if size == 0 or np.ptp(y) >= FLAT_SPAN * size:
+        return False
+    half = 0.5 * FLAT_SPAN * size
+    ax.set_ylim(mid - half, mid + half)
+    ax.text(0.02, 0.04, f"spread {100 * np.ptp(y) / size:.2g} % (axis spans {100 * FLAT_SPAN:g} %)",
+            transform=ax.transAxes, fontsize=7, color="0.35")  # fmt: skip
+    return True
 
 
 def motion(arrays, params, path: Path):
@@ -40,6 +77,13 @@ def motion(arrays, params, path: Path):
         a.set_xlabel("t [s]")
         a.grid(alpha=0.3)
         stage_lines(a, t, st)
+    # The limits in the tube: its bottom and exit on x_s, the walls on y_s. The wall
+    # holds the body only where the body is inside: once the centroid nears the exit,
+    # y_s may pass the radial gap while the part still in the tube clears the wall.
+    gap = 1e3 * float(params.tube.radius - params.sub.radius)
+    limit_line(ax[1, 0], float(params.tube.length), "tube exit")
+    limit_line(ax[1, 1], gap, f"wall: radial gap {gap:.3g} mm (inside the tube)")
+    limit_line(ax[1, 1], -gap, "wall", above=False)
     if inside.any():
         t_in = t[inside]
         for a in ax[1]:
@@ -79,10 +123,14 @@ def compression(arrays, params, path: Path):
     fig, ax = plt.subplots(1, 2, figsize=(12.5, 4.5), sharey=True, layout="constrained")
     n = arrays["compression_left"].shape[1]
     colours = gasket_colours(fig, ax, n)
+    preload = 1e3 * float(params.gaskets.preload)
+    allowable = 1e3 * float(params.natural_length)  # compressed to nothing
     for a, side in zip(ax, ("left", "right")):
         c = arrays[f"compression_{side}"] * 1e3
         for i in range(n):
             a.plot(disp[stage2], c[stage2, i], color=colours[i], lw=0.9)
+        limit_line(a, preload, f"preload δ0 {preload:.3g} mm")
+        limit_line(a, allowable, f"allowable: the natural length {allowable:.3g} mm", above=False)
         a.set_title(f"{side} gaskets")
         a.set_xlabel("sub-vehicle displacement in the tube γ_t [m]")
         a.grid(alpha=0.3)
@@ -158,7 +206,10 @@ def sweep_plots(out: Path, keys, table, metric_keys):
             groups = {v: np.array([i for i, r in enumerate(table) if r[others[0]] == v])
                       for v in values}  # fmt: skip
         bad = np.array([r["status"] != "ok" for r in table])
-        fig, axs = plt.subplots(2, 4, figsize=(15, 6.5), sharex=True)
+        rows = -(-len(metric_keys) // 4)  # every metric a panel, four to a row
+        fig, axs = plt.subplots(rows, 4, figsize=(15, 3.25 * rows), sharex=True, squeeze=False)
+        for ax in axs.flat[len(metric_keys) :]:
+            ax.set_visible(False)
         for ax, m in zip(axs.flat, metric_keys):
             y = np.array([_number(r[m]) for r in table])
             for v, idx in groups.items():
@@ -170,14 +221,24 @@ def sweep_plots(out: Path, keys, table, metric_keys):
             name, unit = SCALAR_LABELS.get(m, (m, ""))
             ax.set_ylabel(f"{name} [{unit}]" if unit else name, fontsize=8)
             ax.grid(alpha=0.3)
-        for ax in axs[-1]:
+            flat_axis(ax, y)
+            plain_numbers(ax)
+        for ax in axs.flat[max(len(metric_keys) - 4, 0) : len(metric_keys)]:  # each column's lowest
+            ax.xaxis.set_tick_params(labelbottom=True)
             ax.set_xlabel(_axis_label(key))
             if ticks is not None:
                 ax.set_xticks(range(len(ticks)), ticks)
             elif np.all(x == np.round(x)) and np.ptp(x) < 1e3:
                 ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
-            elif np.all(x > 0) and x.max() >= 20 * x.min():
-                ax.set_xscale("log")
+            elif np.all(x > 0) and (x.max() >= 20 * x.min() or "stiffness" in key):
+                ax.set_xscale("log")  # stiffness spans decades of catalogue grades
+                values = np.unique(x[np.isfinite(x)])
+                if len(values) <= 8:  # the swept values themselves as the ticks
+                    ax.xaxis.set_major_locator(matplotlib.ticker.FixedLocator(values))
+                    ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(
+                        lambda v, _: f"{v:.3g}"))  # fmt: skip
+                    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            plain_numbers(ax)
         handles, labels = axs.flat[0].get_legend_handles_labels()
         if handles:
             fig.legend(handles, labels, loc="upper center", ncol=min(len(handles), 6), fontsize=8)

@@ -52,11 +52,14 @@ def test_a_step_past_the_rk4_bound_is_refused_with_the_bound():
     from sepjax.case import prepare
     from sepjax.config import Config, ConfigError
 
-    with pytest.raises(ConfigError) as e:
-        prepare(Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=0.01", "sim.save_every=1"]))
-    msg = str(e.value)
-    assert msg.startswith("sim.dt = 0.01: must be <= 0.00171 s for RK4 to stay stable")
-    assert "all 20 gaskets" in msg and "\n" not in msg
+    # hard contact (the default): ω = 1575 rad/s; smooth contact stiffens it 1.0998 ×
+    for mode, bound in (("hard", "0.0018"), ("smooth", "0.00171")):
+        with pytest.raises(ConfigError) as e:
+            prepare(Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=0.01", "sim.save_every=1",
+                                       f'sim.contact="{mode}"']))  # fmt: skip
+        msg = str(e.value)
+        assert msg.startswith(f"sim.dt = 0.01: must be <= {bound} s for RK4 to stay stable"), mode
+        assert "all 20 gaskets" in msg and "\n" not in msg
 
 
 @pytest.mark.slow
