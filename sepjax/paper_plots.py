@@ -14,12 +14,19 @@ from sepjax import geometry as geo  # noqa: E402
 from sepjax import kinematics as kin  # noqa: E402
 from sepjax import metrics as mx  # noqa: E402
 from sepjax.files import save_figure  # noqa: E402
-from sepjax.plots import gasket_colours, stage_lines  # noqa: E402
+from sepjax.plots import gasket_colours, limit_line, stage_lines  # noqa: E402
 
 
 def _label(case):
     _, n, k = case
     return f"n={n}, k_e={k:.3g} N/m"
+
+
+def compression_limits(ax, params):
+    """The preload δ0 and the allowable compression (the natural length) [mm]."""
+    preload, allowable = 1e3 * float(params.gaskets.preload), 1e3 * float(params.natural_length)
+    limit_line(ax, preload, f"preload {preload:.3g} mm")
+    limit_line(ax, allowable, f"allowable {allowable:.3g} mm", above=False)
 
 
 def _runs(res, i):
@@ -45,6 +52,7 @@ def fig8(out: Path, res, params, cases, idx):
             ax = axs[row, col]
             for g in range(n):
                 ax.plot(gamma[inside], c[inside, g] * 1e3, lw=0.7, color=colours[g])
+            compression_limits(ax, params[i])
             ax.set_title(f"{side}, {_label(cases[i])}", fontsize=9)
             ax.set_xlabel("γ_t = relative displacement / L_la")
             ax.set_ylabel("compression [mm]")
@@ -111,9 +119,12 @@ def _finish_pair(fig, axs, titles, xlabel, ylabel, path):
     save_figure(fig, path)
 
 
-def motion(out: Path, res, cases, idx, cols, labels, name, scale, *, in_tube=False):
+def motion(out: Path, res, cases, idx, cols, labels, name, scale, *, in_tube=False, params=None):
     """State components against time; ``in_tube`` keeps stages 1–2 only (the
-    sub-vehicle's tube-frame motion, which after the exit runs off to metres)."""
+    sub-vehicle's tube-frame motion, which after the exit runs off to metres), and
+    with ``params`` draws the tube exit on x_s and the walls (± the radial gap) on
+    y_s: the wall holds the body only where it is inside, so near the exit the
+    centroid's y_s may pass the gap."""
     fig, axs = plt.subplots(2, len(cols) // 2, figsize=(4 * len(cols) // 2, 6.5), sharex=True)
     t_end = 0.0
     for i in idx:
@@ -129,6 +140,14 @@ def motion(out: Path, res, cases, idx, cols, labels, name, scale, *, in_tube=Fal
         stage_lines(ax, t, st)
         if in_tube:
             ax.set_xlim(0.0, t_end)
+    if in_tube and params is not None:
+        gap = 1e3 * float(params.tube.radius - params.sub.radius)
+        for ax, c in zip(axs.flat, cols):
+            if c == "x_s":
+                limit_line(ax, float(params.tube.length), "tube exit")
+            elif c == "y_s":
+                limit_line(ax, gap, f"wall (gap {gap:.3g} mm, inside the tube)")
+                limit_line(ax, -gap, "wall", above=False)
     for ax in axs[-1]:
         ax.set_xlabel("t [s]")
     axs.flat[0].legend(fontsize=7)
@@ -148,6 +167,8 @@ def fig12(out: Path, res, params, cases, idx):
         for ax, field in zip(axs, ("max_comp_left", "max_comp_right")):
             v = np.asarray(getattr(res.metrics, field)[i])[:n] * 1e3
             ax.plot(x, v, "o-", ms=3, label=_label(cases[i]))
+    for ax in axs:
+        compression_limits(ax, params[idx[0]])
     titles = ("maximum compression, left gaskets", "maximum compression, right gaskets")
     _finish_pair(fig, axs, titles, "γ_G = gasket position / L_la", "maximum compression [mm]",
                  out / "fig12_max_compression.png")  # fmt: skip
@@ -166,8 +187,10 @@ def write_all(out: Path, res, params, cases):
     c1, c2 = [0, 1, 2], [3, 4, 5]
     fig8(out, res, params, cases, c1)
     forces(out, res, cases, c1, "fig09_forces.png")
-    motion(out, res, cases, c1, *SUB[:2], "fig10_sub_motion.png", SUB[2], in_tube=True)
+    motion(out, res, cases, c1, *SUB[:2], "fig10_sub_motion.png", SUB[2], in_tube=True,
+           params=params[0])  # fmt: skip
     motion(out, res, cases, c1, *UUV[:2], "fig11_uuv_motion.png", UUV[2])
     fig12(out, res, params, cases, c2)
-    motion(out, res, cases, c2, *LATERAL[:2], "fig13_sub_lateral.png", LATERAL[2], in_tube=True)
+    motion(out, res, cases, c2, *LATERAL[:2], "fig13_sub_lateral.png", LATERAL[2], in_tube=True,
+           params=params[3])  # fmt: skip
     fig14(out, res, params, cases, c2)

@@ -62,3 +62,26 @@ def test_sweep_plots_use_a_log_stiffness_axis_and_do_not_magnify_a_flat_metric(t
     assert any("spread 0.044 %" in t.get_text() for t in exit_ax.texts)
     pitch_ax = axes["sub-vehicle peak pitch [deg]"]
     assert not pitch_ax.texts and pitch_ax.yaxis.get_major_formatter().get_useOffset() is False
+
+
+def test_the_papers_tube_motion_figures_draw_the_walls(arrays, tmp_path):
+    from types import SimpleNamespace
+
+    from sepjax import kinematics as kin
+    from sepjax import paper_plots
+
+    p = make_params("gaskets.count=4")
+    y = np.zeros((len(arrays["t"]), kin.N_STATE))
+    y[:, :6] = arrays["q"]  # the positions first (kinematics.positions)
+    tr = SimpleNamespace(t=arrays["t"][None], y=y[None], stage=arrays["stage"][None],
+                         compression_left=arrays["compression_left"][None],
+                         compression_right=arrays["compression_right"][None],
+                         force_left=arrays["force_left"][None], force_right=arrays["force_right"][None])  # fmt: skip
+    res = SimpleNamespace(trajectory=tr)
+    cases = [("1", 4, 5e5)]
+    fig = paper_plots.motion(tmp_path, res, cases, [0], *paper_plots.SUB[:2], "fig10.png",
+                             paper_plots.SUB[2], in_tube=True, params=p)  # fmt: skip
+    gap = 1e3 * float(p.tube.radius - p.sub.radius)
+    axes = dict(zip(paper_plots.SUB[0], fig.axes))
+    assert sorted(_hlines(axes["y_s"])) == pytest.approx([-gap, gap])
+    assert _hlines(axes["x_s"]) == pytest.approx([float(p.tube.length)])
