@@ -9,8 +9,16 @@ Bounded least squares through the differentiable simulator (MODEL.md §12):
 3. the best ``starts`` points are refined in smooth mode by scipy's
    trust-region-reflective least squares (bounded), with the residual
    Jacobian from forward-mode ``jax.jacfwd``;
-4. the refined points are scored again in hard mode on the full run (without
-   the ``search`` overrides), and the best by hard-mode cost is kept.
+4. a hard-mode finish (defect correction, ``hard_finish``) moves the best
+   point in hard mode further: each outer step fits r_smooth(u) + (r_hard(u_k)
+   − r_smooth(u_k)), the smooth model shifted to agree with hard contact at
+   u_k, and keeps the step only if the hard cost falls. Its fixed point is a
+   stationary point of the hard cost (to the smooth Jacobian's error), where
+   the smooth refinement alone stops at the smooth optimum, which is biased
+   against hard-mode (or measured) data;
+5. the candidates are scored again in hard mode on the full run (without the
+   ``search`` overrides), and the best by hard-mode cost is kept; fit.json says
+   which phase produced it.
 
 A free key's value replaces the config's; the derived defaults that depend
 on it (MODEL.md §2: tube length, gasket spacing, UUV volume) are derived
@@ -500,6 +508,57 @@ def cost(r):
     return float(0.5 * np.sum(np.where(np.isfinite(r), r, 1e12) ** 2))
 
 
+# The hard finish stops after this many outer steps, when a step lowers the hard
+# cost by less than FINISH_RTOL of it, or when the cost (residuals in units of
+# their σ) is below FINISH_ATOL: residuals of 1e-6 σ.
+FINISH_STEPS = 8
+FINISH_RTOL = 1e-4
+FINISH_ATOL = 1e-12
+
+
+def hard_finish(u0, hard_residual, smooth_residual_and_jacobian, max_nfev: int, log):
+    """Defect correction from ``u0``: (u, hard cost, [hard cost after each accepted
+    step]). ``hard_residual(u)`` is the hard-mode residual vector; the smooth model
+    is shifted by d = r_hard(u_k) − r_smooth(u_k) and refitted from u_k by bounded
+    trust-region least squares with its Jacobian. A step that does not lower the
+    hard cost is halved once, then the finish stops."""
+    from scipy.optimize import least_squares
+
+    u, r_h = np.asarray(u0, np.float64), hard_residual(u0)
+    c = cost(r_h)
+    history = [c]
+    for k in range(FINISH_STEPS):
+        r_s = smooth_residual_and_jacobian(u)[0]
+        d = np.where(np.isfinite(r_h) & np.isfinite(r_s), r_h - r_s, 0.0)
+
+        def fun(v, d=d):
+            r = smooth_residual_and_jacobian(v)[0] + d
+            return np.where(np.isfinite(r), r, 1e6)
+
+        def jac(v):
+            j = smooth_residual_and_jacobian(v)[1]
+            return np.where(np.isfinite(j), j, 0.0)
+
+        sol = least_squares(fun, u, jac=jac, bounds=(0.0, 1.0), method="trf", max_nfev=max_nfev,
+                            xtol=1e-8, ftol=1e-8, gtol=1e-10)  # fmt: skip
+        trial = sol.x
+        for _ in range(2):  # the full step, then half of it
+            r_t = hard_residual(trial)
+            if cost(r_t) < c:
+                break
+            trial = 0.5 * (u + trial)
+        else:
+            log(f"hard finish: step {k + 1} does not lower the hard cost {c:.6g}; stopping")
+            break
+        gain = c - cost(r_t)
+        u, r_h, c = trial, r_t, cost(r_t)
+        history.append(c)
+        log(f"hard finish: step {k + 1}, hard cost {c:.6g}")
+        if gain < FINISH_RTOL * c or c < FINISH_ATOL:
+            break
+    return u, c, history
+
+
 def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
     """Screen, refine and verify; returns the fit.json dictionary."""
     from scipy.optimize import least_squares
@@ -555,15 +614,30 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
                             max_nfev=spec.max_iterations, xtol=1e-6, ftol=1e-6, gtol=1e-8)  # fmt: skip
         refined.append({"start": pts[i], "u": sol.x, "smooth_cost": cost(sol.fun),
                         "screen_cost": costs[i], "evaluations": state["n"]})  # fmt: skip
+
+    # The hard finish from the best point so far by hard cost (search run).
+    def hard_residual(u):
+        *_, (_, rs) = hard.batch_residuals(np.asarray(u, np.float64)[None], block)
+        return np.asarray(rs[0])
+
+    def smooth_rj(u):
+        return both(u)[1:]
+
+    seeds = [r["u"] for r in refined] + [pts[order[0]]]
+    seed_costs = [cost(hard_residual(v)) for v in seeds]
+    seed = int(np.argmin(seed_costs))
+    u_fin, c_fin, finish_history = hard_finish(seeds[seed], hard_residual, smooth_rj,
+                                               spec.max_iterations, log)  # fmt: skip
     # Score on the full run, hard mode, and keep the best.
     full_hard = problem(False, "hard")
-    cand = np.stack([r["u"] for r in refined] + [pts[order[0]]])
+    phases = [f"start {i + 1} refined in smooth contact" for i in range(len(refined))]
+    phases += ["screen point", "hard finish"]
+    cand = np.stack(seeds + [u_fin])
     *_, (_, rs) = full_hard.batch_residuals(cand, block)
     hard_costs = [cost(r) for r in rs]
     best = int(np.argmin(hard_costs))
     u = cand[best]
-    log(f"best: {'screen point' if best == len(refined) else f'start {best + 1}'}, "
-        f"hard-mode cost {hard_costs[best]:.4g} on the full run")  # fmt: skip
+    log(f"best: {phases[best]}, hard-mode cost {hard_costs[best]:.4g} on the full run")
     full_smooth = problem(False, "smooth")
     v_hard = np.asarray(full_hard.batch_values(jnp.asarray(np.repeat(u[None], block, 0))))[0]
     if full_smooth is smooth:  # no [calibrate.search]: the compiled Jacobian serves
@@ -612,6 +686,16 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
                     "hard_cost_full_run": hard_costs[i], "evaluations": r["evaluations"]}
                    for i, r in enumerate(refined)],
         "screen": {"points": int(spec.screen), "best_cost_hard": float(min(costs))},
+        "result_phase": phases[best],
+        "phases": {
+            "screen_best_cost_hard": float(min(costs)),
+            "smooth_refinement_best_cost_hard": float(min(seed_costs[: len(refined)], default=math.nan)),
+            "hard_finish": {"from": phases[seed], "cost_hard_start": finish_history[0],
+                            "cost_hard": c_fin, "steps": len(finish_history) - 1,
+                            "cost_hard_after_each_step": finish_history[1:],
+                            "fitted": dict(zip([f.key for f in spec.free], map(float, hard.physical(u_fin))))},
+            "cost_hard_full_run": {p: float(c) for p, c in zip(phases, hard_costs)},
+        },
         "seconds": time.perf_counter() - t_start,
     }  # fmt: skip
     result["_fitted_params"] = fitted

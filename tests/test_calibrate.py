@@ -70,8 +70,8 @@ def test_recovers_two_parameters_from_targets_it_generated(tmp_path):
     spec = cal.load(path)
     assert len(spec.cases) == 2  # the constraint's cases are the targets' cases
     result = cal.fit(cfg, spec, progress=False, block=4)
-    for key, want in TRUE.items():
-        assert abs(result["params"][key] - want) < 0.02 * abs(want), result["params"]
+    for key, want in TRUE.items():  # the hard finish reached them to 1e-14 here
+        assert result["params"][key] == pytest.approx(want, rel=1e-3), result["params"]
     assert result["constraints"][0]["holds_hard"]
     out = tmp_path / "out"
     cal.write(out, cfg, spec, result, plots=True)
@@ -85,6 +85,39 @@ def test_recovers_two_parameters_from_targets_it_generated(tmp_path):
     np.testing.assert_allclose(
         summary(simulate(p).metrics, p)["pitch_sub_deg"], t["hard"], rtol=1e-9
     )
+
+
+FIRST_PRELOAD = {"gaskets.first": 0.18, "gaskets.preload": 8e-4}
+
+
+@pytest.mark.slow
+def test_the_hard_finish_recovers_hard_mode_truth_a_smooth_fit_misses(tmp_path):
+    """Hard-mode targets at a known gasket layout (first height and preload: Table 3's
+    levers, no trim coupling): the smooth refinement stops at the smooth optimum,
+    biased against hard data; the hard finish ends within 1 % of the truth."""
+    from sepjax.reproduce import REGIONS
+
+    p = make_params(*SHORT, 'sim.contact="hard"', *(f"{k}={v}" for k, v in FIRST_PRELOAD.items()))
+    s = summary(simulate(p).metrics, p)
+    right = regions(np.asarray(s["max_compression_right_mm"]))
+    left = regions(np.asarray(s["max_compression_left_mm"]))
+    targets = {"pitch_sub_deg": s["pitch_sub_deg"], "peak_load_N": s["peak_load_N"]}
+    targets |= {f"table3.right.{r}_mm": v for r, v in zip(REGIONS, right)}
+    targets |= {f"table3.left.{r}_mm": v for r, v in zip(REGIONS, left)}
+    text = ['[calibrate]', 'free = { "gaskets.first" = [0.05, 0.40], '
+            '"gaskets.preload" = [0.0002, 0.0015] }', "screen = 4", "starts = 1",
+            "max_iterations = 12"]  # fmt: skip
+    for metric, v in targets.items():
+        text += ["[[target]]", f'metric = "{metric}"', f"value = {v!r}", f"sigma = {0.01 * v!r}"]
+    path = tmp_path / "targets.toml"
+    path.write_text("\n".join(text) + "\n")
+    result = cal.fit(Config.load(None, list(SHORT)), cal.load(path), progress=False, block=4)
+    for key, want in FIRST_PRELOAD.items():
+        assert result["params"][key] == pytest.approx(want, rel=1e-2), result["params"]
+    ph = result["phases"]
+    assert result["result_phase"] == "hard finish"
+    assert ph["hard_finish"]["cost_hard"] < ph["smooth_refinement_best_cost_hard"]
+    assert result["cost_hard"] == pytest.approx(ph["cost_hard_full_run"]["hard finish"])
 
 
 @pytest.mark.slow
