@@ -63,14 +63,18 @@ def _check_run_figures(out):
     assert y_s.get_ylabel() == "y_s in tube [mm]"
     assert max(np.abs(y_s.get_ylim())) < 100  # millimetres, not the metres after the exit
     for ax in motion.axes:
-        assert [x.get_text().strip() for x in ax.texts] == ["lock released", "exit"]
+        assert [x.get_text().strip() for x in ax.texts][:2] == ["lock released", "exit"]
+    gap = 1e3 * float(params.tube.radius - params.sub.radius)
+    walls = [ln.get_ydata()[0] for ln in y_s.get_lines() if ln.get_linestyle() == ":"]
+    assert sorted(walls) == pytest.approx([-gap, gap])  # the walls, ± the radial gap
     comp = plots.compression(arrays, params, out / "compression.png")
     panels = [ax for ax in comp.axes if ax.get_title()]
     bar = [ax for ax in comp.axes if ax.get_ylabel() == "gasket (1 = bottom)"]
     assert len(panels) == 2 and len(bar) == 1
     for ax in panels:
-        colours = {tuple(line.get_color()) for line in ax.lines}
-        assert len(ax.lines) == 20 and len(colours) == 20  # one colour per gasket
+        gaskets = [line for line in ax.lines if line.get_linestyle() != ":"]  # not the limits
+        colours = {tuple(line.get_color()) for line in gaskets}
+        assert len(gaskets) == 20 and len(colours) == 20  # one colour per gasket
 
 
 def test_trim_json(capsys):

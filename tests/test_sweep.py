@@ -41,15 +41,19 @@ def test_grid_sweep_writes_the_product_grid_in_full_precision(tmp_path):
     figs = plots.sweep_plots(tmp_path, ["gaskets.stiffness", "gaskets.count"], rows,
                              sweep.METRIC_KEYS)  # fmt: skip
     by_count = figs["gaskets.count"].axes
-    assert by_count[4].get_xlabel() == "gaskets.count"
-    assert all(float(x).is_integer() for x in by_count[4].get_xticks())
+    shown = [ax for ax in by_count if ax.get_visible()]
+    assert len(shown) == len(sweep.METRIC_KEYS)  # every metric has its panel
+    bottom = [ax for ax in shown if ax.get_xlabel()]  # each column's lowest panel
+    assert [ax.get_xlabel() for ax in bottom] == ["gaskets.count"] * 4
+    assert all(float(x).is_integer() for x in bottom[0].get_xticks())
     assert by_count[0].get_ylabel() == "sub-vehicle peak pitch [deg]"
     # one series per stiffness, each through its two counts
     assert [line.get_label() for line in by_count[0].lines] == [
         "gaskets.stiffness = 250000", "gaskets.stiffness = 1e+06"]  # fmt: skip
     assert all(len(line.get_xdata()) == 2 for line in by_count[0].lines)
-    by_k = figs["gaskets.stiffness"].axes
-    assert by_k[4].get_xlabel() == "gaskets.stiffness [N/m]"
+    by_k = [ax for ax in figs["gaskets.stiffness"].axes if ax.get_xlabel()]
+    assert [ax.get_xlabel() for ax in by_k] == ["gaskets.stiffness [N/m]"] * 4
+    assert by_k[0].get_xscale() == "log"
 
 
 @pytest.mark.slow
@@ -84,9 +88,11 @@ def test_a_grid_over_the_contact_mode_equals_one_sweep_per_mode_and_resumes(tmp_
                             sweep.METRIC_KEYS)["sim.contact"]  # fmt: skip
     failed = [line for line in fig.axes[0].lines if line.get_label().startswith("failed")]
     assert len(failed) == 1 and len(failed[0].get_xdata()) == 2  # the strikes are marked
-    assert [t.get_text() for t in fig.axes[4].get_xticklabels()] == ["hard", "smooth"]
+    bottom = [ax for ax in fig.axes if ax.get_xlabel()]
+    assert [t.get_text() for t in bottom[0].get_xticklabels()] == ["hard", "smooth"]
     assert all("wall" in r["strikes"].split(";") for r in rows[:2])
-    cols = [*sweep.METRIC_KEYS, "status", "strikes"]
+    assert [r["contact"] for r in rows] == ["hard", "smooth", "hard", "smooth"]
+    cols = [*sweep.METRIC_KEYS, "contact", "status", "strikes"]
     for mode in ("hard", "smooth"):
         single = tmp_path / mode
         assert cli.main(["sweep", *SETS, "--set", f"sim.contact={mode}", "--grid",

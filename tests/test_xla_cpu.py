@@ -58,7 +58,8 @@ print(json.dumps({"small": xla_cpu.small_loops_active(), "y": np.asarray(r.traje
 @pytest.mark.slow
 def test_the_commands_path_gives_the_default_paths_results(short_params):
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", xla_cpu.ENV)}
-    out = subprocess.run([sys.executable, "-c", _CHILD, *SHORT], env=env, check=True,
+    # short_params is smooth contact (the richer program); the child is told so
+    out = subprocess.run([sys.executable, "-c", _CHILD, *SHORT, 'sim.contact="smooth"'], env=env, check=True,
                          capture_output=True, text=True, timeout=300)  # fmt: skip
     child = json.loads(out.stdout.strip().splitlines()[-1])
     assert child["small"]  # the loops ran as one function each
