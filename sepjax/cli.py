@@ -390,7 +390,9 @@ def _sweep_done(table, folder, write):
               "process 0 writes them")  # fmt: skip
         return 0
     _warn_statuses(table)
-    print(f"wrote {folder}/sweep.csv ({len(table)} rows)")
+    modes = Counter(r.get("contact") or "unrecorded" for r in table)
+    what = ", ".join(f"{v} in {k} contact" for k, v in modes.items())
+    print(f"wrote {folder}/sweep.csv ({len(table)} rows: {what})")
     return 0
 
 
@@ -481,6 +483,7 @@ def _reproduce_cmd(args) -> int:
     cfg = Config.load(args.config, args.overrides)
     out = out_dir(args.out, args.force)
     r = reproduce.run(cfg, out, plots=not args.no_plots)
+    print("six runs in hard contact (the paper's step switches), the paper's Cases 1 and 2:")
     for f in r["findings"]:
         print(f"  {f['verdict']:>13s}: {f['claim']}")
     a = r["agreement"]
