@@ -6,4 +6,10 @@ before building parameters; the ``sepjax`` and ``python -m optimize``
 commands do this themselves.
 """
 
-__version__ = "0.1.0"
+from importlib import metadata as _metadata
+
+# The version is declared once, in pyproject.toml; an uninstalled checkout has none.
+try:
+    __version__ = _metadata.version("sepjax")
+except _metadata.PackageNotFoundError:  # pragma: no cover
+    __version__ = "0+unknown"
