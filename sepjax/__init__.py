@@ -13,3 +13,29 @@ try:
     __version__ = _metadata.version("sepjax")
 except _metadata.PackageNotFoundError:  # pragma: no cover
     __version__ = "0+unknown"
+
+# The public API: a config, its Params, one run, a batch, and their result types.
+# (The commands live in sepjax.cli and python -m optimize.)
+from sepjax.batch import BatchResult, evaluate, stack  # noqa: E402
+from sepjax.case import load, prepare  # noqa: E402
+from sepjax.config import Config, ConfigError  # noqa: E402
+from sepjax.integrate import Result, rollout, simulate  # noqa: E402
+from sepjax.metrics import Metrics, summary  # noqa: E402
+from sepjax.params import Params  # noqa: E402
+
+__all__ = [
+    "__version__",
+    "BatchResult",
+    "Config",
+    "ConfigError",
+    "Metrics",
+    "Params",
+    "Result",
+    "evaluate",
+    "load",
+    "prepare",
+    "rollout",
+    "simulate",
+    "stack",
+    "summary",
+]
