@@ -110,6 +110,15 @@ def test_objective_weight_is_validated():
 
 @pytest.mark.slow
 def test_default_temperature_is_used_by_plain_simulate(short_params):
+    from sepjax import metrics as mx
+
     m = integrate.simulate(short_params).metrics
     assert np.isfinite(float(m.soft_pitch)) and float(m.stage2_duration) > 0
     assert float(m.soft_pitch) <= float(m.pitch_sub)
+    # the smooth maxima are those of metrics.DEFAULT_TEMPERATURE, and another one differs
+    given = integrate.simulate(short_params, temperature=mx.DEFAULT_TEMPERATURE).metrics
+    hotter = integrate.simulate(short_params, temperature=(1e-3, 1000.0)).metrics
+    assert float(given.soft_pitch) == float(m.soft_pitch)  # the same program: bit for bit
+    assert float(given.soft_load) == float(m.soft_load)
+    assert float(hotter.soft_pitch) != float(m.soft_pitch)
+    assert float(hotter.soft_load) != float(m.soft_load)
