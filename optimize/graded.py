@@ -29,11 +29,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from optimize import design as dz
 from sepjax import geometry as geo
 from sepjax import metrics as mx
 from sepjax.integrate import rollout
 from sepjax.keys import check
-from sepjax.params import Params
+from sepjax.params import Params, with_contact
 
 # [design] constraint keys: (summary metric, "min" or "max" bound).
 CONSTRAINTS = {
@@ -45,8 +46,9 @@ CONSTRAINTS = {
 }
 OTHER_KEYS = ("count", "stiffness", "min_gap_m", "vary")
 VARY = ("stiffness", "positions")
-STIFFNESS = (5e4, 5e6)  # N/m, the uniform optimiser's bounds
-MIN_GAP = 0.05  # m
+# The uniform optimiser's stiffness bounds [N/m] and its least spacing [m] (design.Bounds).
+STIFFNESS = (dz.Bounds.stiffness_min, dz.Bounds.stiffness_max)
+MIN_GAP = dz.Bounds.spacing_min
 # The augmented Lagrangian's penalty weight on the normalised violations, and how
 # much a constraint must be slack to count as inactive in result.json.
 RHO = 100.0
@@ -195,10 +197,6 @@ def goal_for(params: Params, weight: float, vibration_weight: float, temperature
     m = _metrics(with_contact(params, contact), tau)
     v = max(float(m.vibration_left), float(m.vibration_right), 1e-9)
     return Goal(weight, vibration_weight, float(m.soft_pitch), float(m.soft_load), v, tau)
-
-
-def with_contact(params: Params, contact: str) -> Params:
-    return params.replace(sim=params.sim.replace(contact=contact))
 
 
 @jax.jit

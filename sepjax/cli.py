@@ -321,8 +321,9 @@ def _compare_with_hard(out: Path, summary: dict, params) -> list[str]:
     from sepjax import metrics as mx
     from sepjax.files import write_json
     from sepjax.integrate import simulate
+    from sepjax.params import with_contact
 
-    hard = params.replace(sim=params.sim.replace(contact="hard"))
+    hard = with_contact(params, "hard")
     h = mx.summary(simulate(hard).metrics, hard)
     diffs = {k: mx.relative_difference(summary[k], h[k]) for k in mx.SCALARS}
     summary["smooth_vs_hard"] = diffs

@@ -219,6 +219,11 @@ def exact_slots(count) -> int:
     return max(2, int(np.ceil(np.max(np.asarray(count, np.float64)) - 1e-9)))
 
 
+def with_contact(params, contact: str):
+    """``params`` run in ``contact`` mode ("hard" or "smooth"), all else the same."""
+    return params.replace(sim=params.sim.replace(contact=contact))
+
+
 def with_slots(params, max_count: int):
     """``params`` built for ``max_count`` gasket slots (≥ the count); the padded slots
     weigh 0; ``params`` itself where it has them already. Pad before drawing

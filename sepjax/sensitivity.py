@@ -31,7 +31,7 @@ from sepjax.config import KEYS, Config
 from sepjax.integrate import rollout
 from sepjax.keypath import KeyPath
 from sepjax.keys import LIST, NUM, TRIM
-from sepjax.params import DERIVED, DERIVED_FROM
+from sepjax.params import DERIVED, DERIVED_FROM, with_contact
 
 # Integration settings are numerics, not the launch: no sensitivities to them.
 SKIPPED_SECTIONS = ("sim", "sepjax")
@@ -155,7 +155,7 @@ def hard_values(params) -> np.ndarray:
     """The (M,) scalar metrics of ``params`` run in hard contact (the reference)."""
     from sepjax.integrate import simulate
 
-    hard = params.replace(sim=params.sim.replace(contact="hard"))
+    hard = with_contact(params, "hard")
     m = simulate(hard).metrics
     return np.array([float(mx.SCALAR_OF[k](m)) for k in mx.SCALARS])
 
