@@ -516,15 +516,16 @@ FINISH_RTOL = 1e-4
 FINISH_ATOL = 1e-12
 
 
-def hard_finish(u0, hard_residual, smooth_residual_and_jacobian, max_nfev: int, log):
-    """Defect correction from ``u0``: (u, hard cost, [hard cost after each accepted
-    step]). ``hard_residual(u)`` is the hard-mode residual vector; the smooth model
+def hard_finish(u0, r0, hard_residual, smooth_residual_and_jacobian, max_nfev: int, log):
+    """Defect correction from ``u0``, whose hard residuals are ``r0``: (u, hard cost,
+    [hard cost after each accepted step]). ``hard_residual(u)`` is the hard-mode
+    residual vector; the smooth model
     is shifted by d = r_hard(u_k) − r_smooth(u_k) and refitted from u_k by bounded
     trust-region least squares with its Jacobian. A step that does not lower the
     hard cost is halved once, then the finish stops."""
     from scipy.optimize import least_squares
 
-    u, r_h = np.asarray(u0, np.float64), hard_residual(u0)
+    u, r_h = np.asarray(u0, np.float64), np.asarray(r0)
     c = cost(r_h)
     history = [c]
     for k in range(FINISH_STEPS):
@@ -624,10 +625,11 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
         return both(u)[1:]
 
     seeds = [r["u"] for r in refined] + [pts[order[0]]]
-    seed_costs = [cost(hard_residual(v)) for v in seeds]
+    *_, (_, seed_rs) = hard.batch_residuals(np.stack(seeds), block)  # one batched call
+    seed_costs = [cost(r) for r in seed_rs]
     seed = int(np.argmin(seed_costs))
-    u_fin, c_fin, finish_history = hard_finish(seeds[seed], hard_residual, smooth_rj,
-                                               spec.max_iterations, log)  # fmt: skip
+    u_fin, c_fin, finish_history = hard_finish(seeds[seed], seed_rs[seed], hard_residual,
+                                               smooth_rj, spec.max_iterations, log)  # fmt: skip
     # Score on the full run, hard mode, and keep the best.
     full_hard = problem(False, "hard")
     phases = [f"start {i + 1} refined in smooth contact" for i in range(len(refined))]
