@@ -133,6 +133,25 @@ def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
     assert not out.exists()  # nothing untrustworthy is written
 
 
+@pytest.mark.slow
+def test_a_smooth_run_is_compared_with_hard_and_says_where_they_differ(tmp_path, capsys):
+    out, ref = tmp_path / "smooth", tmp_path / "hard"
+    assert cli.main(["simulate", "--out", str(ref), *SHORT, "--no-plots"]) == 0
+    argv = ["simulate", "--out", str(out), *SHORT, "--set", 'sim.contact="smooth"', "--no-plots"]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    s = json.loads((out / "summary.json").read_text())
+    h = json.loads((ref / "summary.json").read_text())
+    assert s["contact"] == "smooth" and h["contact"] == "hard" and "smooth_vs_hard" not in h
+    for k, r in s["smooth_vs_hard"].items():
+        assert r == pytest.approx((s[k] - h[k]) / abs(h[k]), rel=1e-9), k
+    # the right wall's total variation reads about 24 % low in smooth contact: said once
+    assert s["smooth_vs_hard"]["load_fluctuation_N"] < -0.05
+    warned = [x for x in err.splitlines() if "smooth contact reads right-wall load" in x]
+    assert len(warned) == 1
+    assert not any("sub-vehicle peak pitch" in x for x in err.splitlines())  # within 5 %
+
+
 def test_a_wall_strike_is_a_failed_separation_exit_4_and_flagged_invalid(tmp_path, capsys):
     """Two soft gaskets at the bottom cannot hold the sub-vehicle off the wall."""
     out = tmp_path / "strike"
