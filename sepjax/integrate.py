@@ -46,14 +46,42 @@ class Result(NamedTuple):
         return jnp.isnan(self.metrics.nonfinite_time)
 
 
-def rk4_step(f, t, y, dt, args):
-    """One classical RK4 step; returns (y_next, aux of the first stage)."""
-    k1, aux = f(t, y, args)
-    return _rk4(lambda t, y, a: f(t, y, a)[0], t, y, dt, args, k1), aux
+def rk4_step(f, t, y, dt, args, *, unroll: bool = False):
+    """One classical RK4 step of ``f(t, y, args) -> (ẏ, aux)``: (y_next, the first
+    stage's aux).
+
+    By default the four stages run as one ``lax.scan`` over the tableau, so the
+    compiled program holds one copy of ``f`` instead of four: the vector field is
+    most of a step, and XLA's compile time grows with the program (half of it for
+    a gradient, benchmarks/RESULTS.md). ``unroll`` writes the stages out: a single
+    forward rollout runs 3–5 × faster so, a vmapped or differentiated one about as
+    fast or slower. Both do the same arithmetic in the same order (stage 1 adds
+    0 · dt · 0 to y; the slopes sum left to right as k1 + 2k2 + 2k3 + k4).
+    """
+    if unroll:
+        k1, aux = f(t, y, args)
+        return _rk4(lambda t, y, a: f(t, y, a)[0], t, y, dt, args, k1), aux
+    coef = (jnp.asarray(_RK4_C, y.dtype), jnp.asarray(_RK4_B, y.dtype))
+
+    def stage(state, cb):
+        total, k = state
+        c, b = cb
+        k, aux = f(t + c * dt, y + c * dt * k, args)
+        return (total + b * k, k), aux
+
+    zero = jnp.zeros_like(y)
+    (total, _), aux = jax.lax.scan(stage, (zero, zero), coef)
+    return y + dt / 6.0 * total, jax.tree_util.tree_map(lambda a: a[0], aux)
+
+
+# Classical RK4: stage i evaluates f at (t + c_i dt, y + c_i dt k_{i-1}) and weighs
+# its slope by b_i / 6.
+_RK4_C = (0.0, 0.5, 0.5, 1.0)
+_RK4_B = (1.0, 2.0, 2.0, 1.0)
 
 
 def _rk4(f, t, y, dt, args, k1):
-    """One classical RK4 step from ``k1 = f(t, y, args)``, given."""
+    """One classical RK4 step from ``k1 = f(t, y, args)``, given, stages unrolled."""
     k2 = f(t + 0.5 * dt, y + 0.5 * dt * k1, args)
     k3 = f(t + 0.5 * dt, y + 0.5 * dt * k2, args)
     k4 = f(t + dt, y + dt * k3, args)
@@ -106,12 +134,12 @@ class Carry(NamedTuple):
     acc: mx.Acc
 
 
-def _step(carry: Carry, params, temperature, branch: bool):
+def _step(carry: Carry, params, temperature, form: str):
     dt = params.sim.dt
     t = carry.k * dt
     sw = switches_at(carry.k, carry.y, carry.latched, params)
     args = (params, sw)
-    if branch:
+    if form == "branch":
         # Only the step's own stage: a locked step integrates the composite body
         # alone, a free one skips it. Where the predicate is batched (a vmap over
         # parameter sets, as in ``batch``) the cond computes both branches, and
@@ -125,7 +153,7 @@ def _step(carry: Carry, params, temperature, branch: bool):
         )
         aux = inter[3]
     else:  # both stages at every RK4 stage, selected (dynamics.vector_field_aux)
-        y_next, aux = rk4_step(_field, t, carry.y, dt, args)
+        y_next, aux = rk4_step(_field, t, carry.y, dt, args, unroll=form == "unrolled")
     acc = mx.update(carry.acc, t, carry.y, sw, carry.latched, aux, params, temperature)
     return Carry(carry.k + 1, y_next, sw.latched, acc)
 
@@ -160,21 +188,21 @@ def _start(params, y0) -> Carry:
 
 
 @functools.partial(jax.checkpoint, static_argnums=(3,))
-def _block(carry: Carry, params, temperature, branch: bool) -> Carry:
+def _block(carry: Carry, params, temperature, form: str) -> Carry:
     """``sim.save_every`` steps from ``carry``: one scan, so the compiled program
     holds one copy of the RK4 step (it dominates the compile time)."""
 
     def one(c, _):
-        return _step(c, params, temperature, branch), None
+        return _step(c, params, temperature, form), None
 
     return jax.lax.scan(one, carry, None, params.sim.save_every)[0]
 
 
-def _advance(carry: Carry, params, temperature, n_chunks: int, branch: bool):
+def _advance(carry: Carry, params, temperature, n_chunks: int, form: str):
     """``n_chunks`` blocks of ``sim.save_every`` steps: (carry, their n_chunks samples)."""
 
     def chunk(carry, _):
-        return _block(carry, params, temperature, branch), _sample(carry, params)
+        return _block(carry, params, temperature, form), _sample(carry, params)
 
     return jax.lax.scan(chunk, carry, None, n_chunks)
 
@@ -186,7 +214,9 @@ def _finish(carry: Carry, samples, params, temperature) -> Result:
     return Result(Trajectory(*samples), mx.finish(carry.acc, temperature), carry.y)
 
 
-def rollout(params, y0=None, *, temperature=None, branch: bool = False) -> Result:
+def rollout(
+    params, y0=None, *, temperature=None, branch: bool = False, unroll: bool = False
+) -> Result:
     """Integrate one separation; pure and traceable.
 
     ``y0`` defaults to ``initial_state(params)``. ``temperature`` is (τ_P [rad],
@@ -201,11 +231,17 @@ def rollout(params, y0=None, *, temperature=None, branch: bool = False) -> Resul
     ``lax.cond``): ``simulate`` ran 4–25 % faster with it (benchmarks/RESULTS.md).
     Vmapped over parameter sets, the cond computes both stages anyway, and the
     default select form is the faster there. The results agree to rounding.
+
+    The select form loops over the four RK4 stages (``rk4_step``), which halves a
+    gradient's compile time; ``unroll`` writes them out, for a single forward
+    rollout that runs many times (3–5 × faster a run). The branching form always
+    unrolls.
     """
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     carry, samples = _advance(_start(params, y0), params, temperature,
-                              params.sim.n_steps // params.sim.save_every, branch)  # fmt: skip
+                              params.sim.n_steps // params.sim.save_every,
+                              "branch" if branch else "unrolled" if unroll else "loop")  # fmt: skip
     return _finish(carry, samples, params, temperature)
 
 
@@ -232,7 +268,7 @@ def _segment_blocks(carry: Carry, params, temperature, n):
     def chunk(i, state):
         c, b = state
         b = jax.tree_util.tree_map(lambda a, x: a.at[i].set(x), b, _sample(c, params))
-        return _block(c, params, temperature, True), b
+        return _block(c, params, temperature, "branch"), b
 
     return jax.lax.fori_loop(0, n, chunk, (carry, buf))
 
