@@ -160,10 +160,11 @@ def _step(carry: Carry, params, temperature, form: str):
 
 def _sample(carry: Carry, params):
     """The saved sample at ``carry``: its state with the switches and the Aux of the
-    step starting there (the first RK4 stage's, evaluated once more)."""
+    step starting there (the first RK4 stage's, evaluated once more: only its
+    contact loads, which is all the Aux reads, dynamics.interaction)."""
     t = carry.k * params.sim.dt
     sw = switches_at(carry.k, carry.y, carry.latched, params)
-    _, aux = _field(t, carry.y, (params, sw))
+    aux = _contact(carry.y, (params, sw))[3]
     return (t, carry.y, mx.stage_label(sw), aux.comp_left, aux.comp_right,
             jnp.sum(aux.force_left), jnp.sum(aux.force_right))  # fmt: skip
 
