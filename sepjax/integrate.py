@@ -52,11 +52,10 @@ def rk4_step(f, t, y, dt, args, *, unroll: bool = False):
 
     By default the four stages run as one ``lax.scan`` over the tableau, so the
     compiled program holds one copy of ``f`` instead of four: the vector field is
-    most of a step, and XLA's compile time grows with the program (half of it for
-    a gradient, benchmarks/RESULTS.md). ``unroll`` writes the stages out: a single
-    forward rollout runs 3–5 × faster so, a vmapped or differentiated one about as
-    fast or slower. Both do the same arithmetic in the same order (stage 1 adds
-    0 · dt · 0 to y; the slopes sum left to right as k1 + 2k2 + 2k3 + k4).
+    most of a step, and XLA's compile time grows with the program.  ``unroll``
+    writes the stages out (faster runs on XLA's default path, slower compiles:
+    benchmarks/RESULTS.md). Both do the same arithmetic in the same order
+    (stage 1 adds 0 · dt · 0 to y; the slopes sum as k1 + 2k2 + 2k3 + k4).
     """
     if unroll:
         k1, aux = f(t, y, args)
@@ -134,26 +133,45 @@ class Carry(NamedTuple):
     acc: mx.Acc
 
 
-def _step(carry: Carry, params, temperature, form: str):
+class Form(NamedTuple):
+    """How a step is written (static): ``branch`` evaluates only its own stage's
+    equations (a ``lax.cond``), else both stages selected; ``unroll`` writes the
+    four RK4 stages out, else one loop over them (``rk4_step``)."""
+
+    branch: bool = False
+    unroll: bool = False
+
+
+def _slope(field):
+    return lambda t, y, args: (field(t, y, args), ())
+
+
+def _step(carry: Carry, params, temperature, form: Form):
     dt = params.sim.dt
     t = carry.k * dt
     sw = switches_at(carry.k, carry.y, carry.latched, params)
     args = (params, sw)
-    if form == "branch":
+    if form.branch:
         # Only the step's own stage: a locked step integrates the composite body
         # alone, a free one skips it. Where the predicate is batched (a vmap over
         # parameter sets, as in ``batch``) the cond computes both branches, and
         # measured 4–13 % slower there than the select form.
         inter = _contact(carry.y, args)  # the metrics' Aux and the first stage's loads
-        y_next = jax.lax.cond(
-            sw.locked,
-            lambda y: _rk4(_locked, t, y, dt, args, _locked(t, y, args)),
-            lambda y: _rk4(_free, t, y, dt, args, _free(t, y, args, inter)),
-            carry.y,
-        )
+
+        def locked(y):
+            if form.unroll:
+                return _rk4(_locked, t, y, dt, args, _locked(t, y, args))
+            return rk4_step(_slope(_locked), t, y, dt, args)[0]
+
+        def free(y):
+            if form.unroll:
+                return _rk4(_free, t, y, dt, args, _free(t, y, args, inter))
+            return rk4_step(_slope(_free), t, y, dt, args)[0]  # its first stage: the loads again
+
+        y_next = jax.lax.cond(sw.locked, locked, free, carry.y)
         aux = inter[3]
     else:  # both stages at every RK4 stage, selected (dynamics.vector_field_aux)
-        y_next, aux = rk4_step(_field, t, carry.y, dt, args, unroll=form == "unrolled")
+        y_next, aux = rk4_step(_field, t, carry.y, dt, args, unroll=form.unroll)
     acc = mx.update(carry.acc, t, carry.y, sw, carry.latched, aux, params, temperature)
     return Carry(carry.k + 1, y_next, sw.latched, acc)
 
@@ -189,7 +207,7 @@ def _start(params, y0) -> Carry:
 
 
 @functools.partial(jax.checkpoint, static_argnums=(3,))
-def _block(carry: Carry, params, temperature, form: str) -> Carry:
+def _block(carry: Carry, params, temperature, form: Form) -> Carry:
     """``sim.save_every`` steps from ``carry``: one scan, so the compiled program
     holds one copy of the RK4 step (it dominates the compile time)."""
 
@@ -199,7 +217,7 @@ def _block(carry: Carry, params, temperature, form: str) -> Carry:
     return jax.lax.scan(one, carry, None, params.sim.save_every)[0]
 
 
-def _advance(carry: Carry, params, temperature, n_chunks: int, form: str):
+def _advance(carry: Carry, params, temperature, n_chunks: int, form: Form):
     """``n_chunks`` blocks of ``sim.save_every`` steps: (carry, their n_chunks samples)."""
 
     def chunk(carry, _):
@@ -233,16 +251,15 @@ def rollout(
     Vmapped over parameter sets, the cond computes both stages anyway, and the
     default select form is the faster there. The results agree to rounding.
 
-    The select form loops over the four RK4 stages (``rk4_step``), which halves a
-    gradient's compile time; ``unroll`` writes them out, for a single forward
-    rollout that runs many times (3–5 × faster a run). The branching form always
-    unrolls.
+    Each step loops over its four RK4 stages (``rk4_step``), which halves a
+    gradient's compile time; ``unroll`` writes them out: on XLA's default path a
+    single forward rollout then runs up to 5 × faster, at twice the compile
+    (benchmarks/RESULTS.md).
     """
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     carry, samples = _advance(_start(params, y0), params, temperature,
-                              params.sim.n_steps // params.sim.save_every,
-                              "branch" if branch else "unrolled" if unroll else "loop")  # fmt: skip
+                              params.sim.n_steps // params.sim.save_every, Form(branch, unroll))  # fmt: skip
     return _finish(carry, samples, params, temperature)
 
 
@@ -269,7 +286,7 @@ def _segment_blocks(carry: Carry, params, temperature, n):
     def chunk(i, state):
         c, b = state
         b = jax.tree_util.tree_map(lambda a, x: a.at[i].set(x), b, _sample(c, params))
-        return _block(c, params, temperature, "branch"), b
+        return _block(c, params, temperature, Form(branch=True)), b
 
     return jax.lax.fori_loop(0, n, chunk, (carry, buf))
 
