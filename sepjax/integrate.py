@@ -46,16 +46,15 @@ class Result(NamedTuple):
         return jnp.isnan(self.metrics.nonfinite_time)
 
 
-def rk4_step(f, t, y, dt, args, *, unroll: bool = False):
+def rk4_step(f, t, y, dt, args, *, unroll: bool = True):
     """One classical RK4 step of ``f(t, y, args) -> (ẏ, aux)``: (y_next, the first
     stage's aux).
 
-    By default the four stages run as one ``lax.scan`` over the tableau, so the
-    compiled program holds one copy of ``f`` instead of four: the vector field is
-    most of a step, and XLA's compile time grows with the program.  ``unroll``
-    writes the stages out (faster runs on XLA's default path, slower compiles:
-    benchmarks/RESULTS.md). Both do the same arithmetic in the same order
-    (stage 1 adds 0 · dt · 0 to y; the slopes sum as k1 + 2k2 + 2k3 + k4).
+    ``unroll=False`` runs the four stages as one ``lax.scan`` over the tableau, so
+    the compiled program holds one copy of ``f`` instead of four (the vector field
+    is most of a step, and XLA's compile time grows with the program); the runs
+    are slower (benchmarks/RESULTS.md). Both do the same arithmetic in the same
+    order (stage 1 adds 0 · dt · 0 to y; the slopes sum as k1 + 2k2 + 2k3 + k4).
     """
     if unroll:
         k1, aux = f(t, y, args)
@@ -139,7 +138,7 @@ class Form(NamedTuple):
     four RK4 stages out, else one loop over them (``rk4_step``)."""
 
     branch: bool = False
-    unroll: bool = False
+    unroll: bool = True
 
 
 def _slope(field):
@@ -234,7 +233,7 @@ def _finish(carry: Carry, samples, params, temperature) -> Result:
 
 
 def rollout(
-    params, y0=None, *, temperature=None, branch: bool = False, unroll: bool = False
+    params, y0=None, *, temperature=None, branch: bool = False, unroll: bool = True
 ) -> Result:
     """Integrate one separation; pure and traceable.
 
@@ -251,10 +250,10 @@ def rollout(
     Vmapped over parameter sets, the cond computes both stages anyway, and the
     default select form is the faster there. The results agree to rounding.
 
-    Each step loops over its four RK4 stages (``rk4_step``), which halves a
-    gradient's compile time; ``unroll`` writes them out: on XLA's default path a
-    single forward rollout then runs up to 5 × faster, at twice the compile
-    (benchmarks/RESULTS.md).
+    ``unroll=False`` loops over each step's four RK4 stages (``rk4_step``): the
+    program holds one vector field instead of four and a gradient compiles
+    1.2–2.4 × faster, but on the default case every run measured 1.1–4 × slower
+    (benchmarks/RESULTS.md), so rollouts that run many times keep them unrolled.
     """
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
@@ -265,9 +264,16 @@ def rollout(
 
 @jax.jit
 def compiled_rollout(params, temperature) -> Result:
-    """``rollout(…, branch=True)`` jitted whole, one scan (``simulate`` runs the same
-    in segments)."""
-    return rollout(params, temperature=temperature, branch=True)
+    """``rollout(…, branch=True, unroll=False)`` jitted whole, one scan (``simulate``
+    runs the same in segments)."""
+    return rollout(params, temperature=temperature, branch=True, unroll=False)
+
+
+# simulate's step: branching, its RK4 stages in a loop. A run compiles its programs
+# once and runs them once, so compile time counts most: on the default case its
+# first call took 5.6 s against 8.4 s unrolled, a rerun 0.353 s against 0.339 s
+# (the commands' XLA path, benchmarks/RESULTS.md).
+SIMULATE_FORM = Form(branch=True, unroll=False)
 
 
 # simulate's calls: SEGMENT saved blocks each, the last one fewer. The count of
@@ -286,7 +292,7 @@ def _segment_blocks(carry: Carry, params, temperature, n):
     def chunk(i, state):
         c, b = state
         b = jax.tree_util.tree_map(lambda a, x: a.at[i].set(x), b, _sample(c, params))
-        return _block(c, params, temperature, Form(branch=True)), b
+        return _block(c, params, temperature, SIMULATE_FORM), b
 
     return jax.lax.fori_loop(0, n, chunk, (carry, buf))
 
@@ -336,7 +342,7 @@ def compiled_programs() -> int:
 
 def simulate(params, *, temperature=None, progress: bool = False) -> Result:
     """Compile (once per static configuration other than the run length) and run
-    ``rollout(…, branch=True)``, SEGMENT saved blocks per call; the same Result to
+    ``rollout(…, branch=True, unroll=False)``, SEGMENT saved blocks per call; the same Result to
     rounding (other programs, 1e-12 relative).
 
     With ``progress`` a tqdm bar shows the steps done (and, until the first segment

@@ -156,6 +156,28 @@ def test_a_branching_step_gives_the_select_forms_results(short_params):
 
 
 @pytest.mark.slow
+def test_the_rk4_stage_loop_gives_the_unrolled_steps_results(hard_params):
+    """``rollout(unroll=False)`` runs each step's four RK4 stages as one loop (one
+    vector field in the program): the same arithmetic as the unrolled step, so every
+    saved state and metric agrees to 1e-12 (another compiled program), and its
+    gradient holds the vector field once."""
+    from conftest import assert_same_program_results
+
+    p = hard_params
+    loop = jax.jit(lambda q: integrate.rollout(q, unroll=False))(p)
+    unrolled = jax.jit(lambda q: integrate.rollout(q))(p)
+    assert int(loop.trajectory.stage[-1]) == 3
+    assert_same_program_results(unrolled.trajectory, loop.trajectory)
+    assert_same_program_results(unrolled.metrics, loop.metrics)
+
+    def fields(unroll):
+        j = jax.make_jaxpr(lambda q: integrate.rollout(q, unroll=unroll).metrics.peak_load)(p)
+        return str(j).count("name=vector_field_aux")
+
+    assert (fields(False), fields(True)) == (1, 4)
+
+
+@pytest.mark.slow
 def test_exact_slots_give_the_padded_layouts_results():
     """An integer count builds the program for exactly its gaskets (20 slots by
     default, not the 40 every layout was padded to before): on the default case
