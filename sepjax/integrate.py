@@ -4,7 +4,7 @@
 it or differentiate it. ``simulate`` is the jit boundary of one run (with an
 optional progress bar); batches are compiled in ``batch``, gradients in
 ``objective`` and the optimiser, the trim solve in ``trim``;
-``compiled_rollout`` is ``rollout`` jitted whole, for benchmarks.
+``compiled_rollout`` is simulate's rollout jitted whole, for benchmarks.
 """
 
 from __future__ import annotations
@@ -46,6 +46,12 @@ class Result(NamedTuple):
         return jnp.isnan(self.metrics.nonfinite_time)
 
 
+# Classical RK4: stage i evaluates f at (t + c_i dt, y + c_i dt k_{i-1}) and weighs
+# its slope by b_i / 6.
+_RK4_C = (0.0, 0.5, 0.5, 1.0)
+_RK4_B = (1.0, 2.0, 2.0, 1.0)
+
+
 def rk4_step(f, t, y, dt, args, *, unroll: bool = True):
     """One classical RK4 step of ``f(t, y, args) -> (ẏ, aux)``: (y_next, the first
     stage's aux).
@@ -70,12 +76,6 @@ def rk4_step(f, t, y, dt, args, *, unroll: bool = True):
     zero = jnp.zeros_like(y)
     (total, _), aux = jax.lax.scan(stage, (zero, zero), coef)
     return y + dt / 6.0 * total, jax.tree_util.tree_map(lambda a: a[0], aux)
-
-
-# Classical RK4: stage i evaluates f at (t + c_i dt, y + c_i dt k_{i-1}) and weighs
-# its slope by b_i / 6.
-_RK4_C = (0.0, 0.5, 0.5, 1.0)
-_RK4_B = (1.0, 2.0, 2.0, 1.0)
 
 
 def _rk4(f, t, y, dt, args, k1):
@@ -262,18 +262,18 @@ def rollout(
     return _finish(carry, samples, params, temperature)
 
 
-@jax.jit
-def compiled_rollout(params, temperature) -> Result:
-    """``rollout(…, branch=True, unroll=False)`` jitted whole, one scan (``simulate``
-    runs the same in segments)."""
-    return rollout(params, temperature=temperature, branch=True, unroll=False)
-
-
 # simulate's step: branching, its RK4 stages in a loop. A run compiles its programs
 # once and runs them once, so compile time counts most: on the default case its
 # first call took 5.6 s against 8.4 s unrolled, a rerun 0.353 s against 0.339 s
 # (the commands' XLA path, benchmarks/RESULTS.md).
 SIMULATE_FORM = Form(branch=True, unroll=False)
+
+
+@jax.jit
+def compiled_rollout(params, temperature) -> Result:
+    """``rollout`` in simulate's form (SIMULATE_FORM) jitted whole, one scan
+    (``simulate`` runs the same in segments)."""
+    return rollout(params, temperature=temperature, **SIMULATE_FORM._asdict())
 
 
 # simulate's calls: SEGMENT saved blocks each, the last one fewer. The count of
@@ -342,7 +342,7 @@ def compiled_programs() -> int:
 
 def simulate(params, *, temperature=None, progress: bool = False) -> Result:
     """Compile (once per static configuration other than the run length) and run
-    ``rollout(…, branch=True, unroll=False)``, SEGMENT saved blocks per call; the same Result to
+    ``rollout`` in SIMULATE_FORM, SEGMENT saved blocks per call; the same Result to
     rounding (other programs, 1e-12 relative).
 
     With ``progress`` a tqdm bar shows the steps done (and, until the first segment

@@ -160,7 +160,7 @@ def test_the_rk4_stage_loop_gives_the_unrolled_steps_results(hard_params):
     """``rollout(unroll=False)`` runs each step's four RK4 stages as one loop (one
     vector field in the program): the same arithmetic as the unrolled step, so every
     saved state and metric agrees to 1e-12 (another compiled program), and its
-    gradient holds the vector field once."""
+    program holds the vector field once where the unrolled one holds it four times."""
     from conftest import assert_same_program_results
 
     p = hard_params
