@@ -32,6 +32,8 @@ import numpy as np
 from optimize import design as dz
 from optimize import loop, robust, store
 from optimize import objective as ob
+from optimize import table as design_table
+from optimize.constraints import DesignTable, feasible, rows, violations
 from sepjax import batch, distributed
 from sepjax import metrics as mx
 from sepjax import uncertainty as un
@@ -228,7 +230,8 @@ def _start(a, write: bool):
         base, _ = prepare(Config.load(out / "config.toml"))
         if len(s["refs"]) != 7:
             raise ConfigError(f"--resume {out}: written by an older optimiser; start a new run")
-        setup, _ = loop.prepare(base, s["weights"], refs=s["refs"])
+        table = DesignTable.read(s.get("design"))
+        setup, _ = loop.prepare(base, s["weights"], refs=s["refs"], table=table)
         pw = s["weights"] if s["pareto"] else None
         state = store.load_checkpoint(out, loop.initial_state(setup), pareto_weights=pw)
         batch.sync("read the checkpoint")  # before process 0 writes the next one
@@ -240,8 +243,11 @@ def _start(a, write: bool):
     out = out_dir(a.out, a.force) if write else a.out
     weights = np.linspace(0, 1, a.pareto) if a.pareto is not None else [a.weight]
     steps = a.steps or loop.STEPS
-    setup, refs = loop.prepare(base, weights, temperature=a.temperature)
-    s = _settings(a, weights, refs, steps)
+    design = cfg.values.get("design", {})
+    setup, refs = loop.prepare(
+        base, weights, temperature=a.temperature, table=DesignTable.read(design)
+    )
+    s = _settings(a, weights, refs, steps) | {"design": design}
     if write:
         out.mkdir(parents=True, exist_ok=True)
         store.write_toml(out / "config.toml", as_run(base))
@@ -292,8 +298,8 @@ def _optimize(a, write: bool = True) -> int:
             bar.close()
     if write:
         store.save_checkpoint(out, state, pareto_weights=pw)
-    _finish(out, s, setup, state, interrupted, plots=not a.no_plots, write=write)
-    return 130 if interrupted else 0
+    code = _finish(out, s, setup, state, interrupted, plots=not a.no_plots, write=write)
+    return 130 if interrupted else code
 
 
 def _metrics_row(terms, i, params) -> dict:
@@ -312,10 +318,16 @@ def _conclude(s, setup, state, interrupted):
         print(f"optimize: warning: the full run moves J by up to {moved.max():.3g} from the "
               "shortened search's value", file=sys.stderr)  # fmt: skip
     best_smooth = loop.designs_of(state.best_z, state.count, setup.bounds)
+    keys = setup.obj_hard.limit_keys
     results = []
     for i, w in enumerate(s["weights"]):
         k, n, sp = (float(v) for v in designs[i])
         params = dz.apply(setup.hard, dz.Design(k, n, sp))
+        summary = _metrics_row(winners, i, params)
+        m = mx.Metrics(*(np.asarray(v)[i] for v in winners.metrics))
+        values = np.asarray(setup.obj_hard.limit_values)[i] if keys else ()
+        limits = dict(zip(keys, (float(v) for v in values)))
+        g = np.asarray(violations(m, keys, values))
         results.append({
             "weight": float(w),
             "objective": float(winners.objective[i]),
@@ -325,7 +337,9 @@ def _conclude(s, setup, state, interrupted):
             "design": {"stiffness": k, "count": int(round(n)), "spacing": sp},
             "smooth": {"objective": float(state.best_objective[i]),
                        "design": dz.Design(*best_smooth[i]).as_dict()},
-            "metrics": _metrics_row(winners, i, params),
+            "metrics": summary,
+            "constraints": rows(summary, g, limits),
+            "feasible": feasible(g, mx.status(m)),
             "steps": state.step, "interrupted": interrupted, "contact": "hard",
         })  # fmt: skip
     return results, tried
@@ -337,7 +351,7 @@ def _finish(out, s, setup, state, interrupted, *, plots=True, write=True):
     cases = paper_cases(setup) if s["pareto"] and plots else None
     if not write:
         print(f"process {jax.process_index()}: evaluated its share; process 0 writes {out}/")
-        return
+        return 0
     results = _keep_better_on_disk(out, results)
     if not s["pareto"]:
         r = results[0]
@@ -346,13 +360,20 @@ def _finish(out, s, setup, state, interrupted, *, plots=True, write=True):
         # the design's own gaskets, not the optimiser's padded slots
         params = with_slots(params, exact_slots(params.gaskets.count))
         store.write_toml(out / "best.toml", as_run(params))
+        own = loop.verify(setup, loop.own_design(setup))  # the program of the final designs
+        base = design_table.column(float(own.objective[0]), _metrics_row(own, 0, setup.hard))
+        r = r | {"table": {"baseline": base,
+                           "design": design_table.column(r["objective"], r["metrics"])}}  # fmt: skip
         write_json(out / "result.json", r)
         print(f"best integer design: k_e = {d['stiffness']:.6g} N/m, n = {d['count']}, "
               f"Δl = {d['spacing']:.6g} m; hard-mode J = {r['objective']:.5g} "
               f"(the config's own design scores 1)")  # fmt: skip
+        print("\n".join(design_table.lines([("baseline", base), ("design", r["table"]["design"])])))
     else:
         _write_pareto(out, results, cases)
     for r in results:
+        for line in design_table.constraint_lines(r["constraints"]):
+            print(line if not s["pareto"] else f"  weight {r['weight']:g}:{line}")
         if not r["metrics"]["valid"]:
             print(f"optimize: warning: weight {r['weight']:g}: no candidate design separates "
                   f"cleanly; the one kept has status {r['metrics']['status']}",
@@ -363,6 +384,16 @@ def _finish(out, s, setup, state, interrupted, *, plots=True, write=True):
         pl.history_plots(out, state.history, hard=_hard_marks(state, tried[0], results[0]),
                          final=results[0]["design"])  # fmt: skip
     print(f"wrote {out}/")
+    broken = [r["weight"] for r in results if r["metrics"]["valid"] and not r["feasible"]]
+    if broken:
+        print(
+            "optimize: error: no design met every [design] limit in hard contact at weight "
+            + ", ".join(f"{w:g}" for w in broken)
+            + " (result.json lists the best design's values against them)",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
+    return 0
 
 
 def _hard_marks(state, tried, result) -> list:
@@ -388,7 +419,12 @@ def _keep_better_on_disk(out, results):
     kept = []
     for r in results:
         o = by_weight.get(r["weight"])
-        if o is not None and o["metrics"].get("valid", True) and o["objective"] < r["objective"]:
+        if (
+            o is not None
+            and o["metrics"].get("valid", True)
+            and o.get("feasible", True)
+            and o["objective"] < r["objective"]
+        ):
             print(f"optimize: weight {r['weight']:g}: keeping the design already in {path} "
                   f"(hard-mode J {o['objective']:.5g} against {r['objective']:.5g} now)",
                   file=sys.stderr)  # fmt: skip
@@ -444,6 +480,11 @@ def _robust(a, write: bool = True) -> int:
     if unc is None or not unc.distributions:
         raise ConfigError("--robust: the config has no [uncertainty] table naming a key "
                           '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)')  # fmt: skip
+    if cfg.values.get("design"):
+        raise ConfigError(
+            "--robust: does not honour a [design] table yet; run without "
+            "one, or optimise the nominal design under it without --robust"
+        )
     base, _ = prepare(cfg)
     m = a.samples or unc.samples
     c = robust.conditions(cfg, unc, base, m, unc.seed)
@@ -572,7 +613,12 @@ def _graded(a) -> int:
     if not (math.isfinite(a.vibration_weight) and a.vibration_weight >= 0):
         _bad("--vibration-weight", a.vibration_weight, ">= 0")
     cfg = Config.load(a.config, a.overrides)
-    table = graded.DesignTable.read(cfg.values.get("design"))
+    table = DesignTable.read(cfg.values.get("design"))
+    if isinstance(table.count, tuple):
+        raise ConfigError(
+            f"design.count = {list(table.count)}: --layout graded needs one "
+            "integer count >= 2 (it does not search a range of counts yet)"
+        )
     if table.count is not None:
         cfg = cfg.with_values(gaskets={"count": table.count})
     base, _ = prepare(cfg)
@@ -590,6 +636,13 @@ def _graded(a) -> int:
         f"optimize: {r.steps} steps in {time.perf_counter() - t0:.1f} s; wrote {out}/",
         file=sys.stderr,
     )
+    if r.graded is not None and r.best_params is None:
+        print(
+            "optimize: error: no catalogue layout near the graded one met every [design] "
+            "constraint in hard contact (result.json lists its values against them)",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
     if r.graded is None:
         print("optimize: error: no layout met every [design] constraint in hard contact "
               "(result.json lists the best uniform layout's values against them)", file=sys.stderr)  # fmt: skip

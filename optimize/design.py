@@ -74,7 +74,7 @@ class Bounds:
         check("stiffness bounds", (self.stiffness_min, self.stiffness_max),
               0 < self.stiffness_min < self.stiffness_max, "0 < min < max [N/m]")  # fmt: skip
         check("count bounds", (self.count_min, self.count_max),
-              2 <= self.count_min < self.count_max, "2 <= min < max")  # fmt: skip
+              2 <= self.count_min <= self.count_max, "2 <= min <= max")  # fmt: skip
         check("spacing_min", self.spacing_min,
               0 < self.spacing_min <= self.spacing_max(self.count_max),
               f"in (0, {self.spacing_max(self.count_max):.4g}] m, the spacing that puts "

@@ -30,79 +30,20 @@ import numpy as np
 import optax
 
 from optimize import design as dz
+from optimize import table as design_table
+from optimize.constraints import DesignTable, feasible, rows, violations
 from sepjax import geometry as geo
 from sepjax import metrics as mx
 from sepjax.integrate import rollout
 from sepjax.keys import check
 from sepjax.params import Params, with_contact
 
-# [design] constraint keys: (summary metric, "min" or "max" bound).
-CONSTRAINTS = {
-    "min_clearance_mm": ("min_clearance_mm", "min"),
-    "max_uuv_pitch_deg": ("pitch_uuv_deg", "max"),
-    "max_gasket_force_N": ("peak_gasket_force_N", "max"),
-    "max_vibration_N": ("vibration_load_N", "max"),
-    "min_exit_speed_mps": ("exit_speed_mps", "min"),
-}
-OTHER_KEYS = ("count", "stiffness", "min_gap_m", "vary")
-VARY = ("stiffness", "positions")
-# The uniform optimiser's stiffness bounds [N/m] and its least spacing [m] (design.Bounds).
+# The uniform optimiser's stiffness bounds [N/m] and its least spacing [m] (design.Bounds),
+# the defaults where [design] sets none.
 STIFFNESS = (dz.Bounds.stiffness_min, dz.Bounds.stiffness_max)
 MIN_GAP = dz.Bounds.spacing_min
-# The augmented Lagrangian's penalty weight on the normalised violations, and how
-# much a constraint must be slack to count as inactive in result.json.
+# The augmented Lagrangian's penalty weight on the normalised violations.
 RHO = 100.0
-ACTIVE = 0.01
-
-
-@dataclasses.dataclass(frozen=True)
-class DesignTable:
-    """The ``[design]`` table: limits (None: not set), stiffness bounds [N/m], the
-    minimum gap between gaskets [m], the count (None: the config's) and what varies."""
-
-    limits: dict
-    stiffness: tuple[float, float] = STIFFNESS
-    min_gap_m: float = MIN_GAP
-    count: int | None = None
-    vary: tuple[str, ...] = VARY
-
-    @classmethod
-    def read(cls, table: dict | None) -> DesignTable:
-        """Check the table; one-line ValueErrors naming the key and what it must be."""
-        table = dict(table or {})
-        for k in table:
-            check(f"design.{k}", k, k in CONSTRAINTS or k in OTHER_KEYS,
-                  "one of " + ", ".join([*CONSTRAINTS, *OTHER_KEYS]))  # fmt: skip
-        limits = {}
-        for k in CONSTRAINTS:
-            if k in table:
-                v = table[k]
-                ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                check(f"design.{k}", v, ok, "a finite number")
-                limits[k] = float(v)
-        lo, hi = table.get("stiffness", STIFFNESS)
-        check("design.stiffness", [lo, hi], 0 < lo < hi, "[lo, hi] with 0 < lo < hi [N/m]")
-        gap = float(table.get("min_gap_m", MIN_GAP))
-        check("design.min_gap_m", gap, gap > 0, "> 0 m")
-        count = table.get("count")
-        if count is not None:
-            check("design.count", count, isinstance(count, int) and count >= 2,
-                  "an integer >= 2 (a range of counts is not searched yet)")  # fmt: skip
-        vary = tuple(table.get("vary", VARY))
-        check("design.vary", list(vary), bool(vary) and set(vary) <= set(VARY),
-              'a non-empty list of "stiffness" and "positions"')  # fmt: skip
-        return cls(limits, (float(lo), float(hi)), gap, count, vary)
-
-
-def violations(m: mx.Metrics, limits: dict):
-    """Normalised violations g (positive: violated), one per limit, in ``limits``' order."""
-    out = []
-    for k, limit in limits.items():
-        name, sense = CONSTRAINTS[k]
-        v = mx.SCALAR_OF[name](m)
-        scale = max(abs(limit), 1e-12)
-        out.append((limit - v) / scale if sense == "min" else (v - limit) / scale)
-    return jnp.stack(out) if out else jnp.zeros(0)
 
 
 class Layout(NamedTuple):
@@ -212,46 +153,154 @@ def lagrangian(j, g, lam):
 
 def make_step(space: Space, params: Params, goal: Goal, limits: dict):
     """The jitted Adam step in smooth contact: (z, opt state, λ, lr) → (z', state',
-    λ', J, g); reverse mode (``jax.value_and_grad``) through the checkpointed rollout."""
+    λ', J, g); reverse mode (``jax.value_and_grad``) through the checkpointed rollout.
+    The limits' values are data of the program: other values reuse its compilation."""
     adam = optax.scale_by_adam()
+    keys = tuple(limits)
 
-    def f(z, lam):
+    def f(z, lam, values):
         m = rollout(apply(params, space.layout(z)), temperature=goal.temperature).metrics
         j = goal.value(m)
-        g = violations(m, limits)
+        g = violations(m, keys, values)
         return lagrangian(j, g, lam), (j, g)
 
     @jax.jit
-    def step(z, state, lam, lr):
-        (_, (j, g)), grad = jax.value_and_grad(f, has_aux=True)(z, lam)
+    def step(z, state, lam, lr, values):
+        (_, (j, g)), grad = jax.value_and_grad(f, has_aux=True)(z, lam, values)
         ok = jnp.isfinite(j) & jnp.all(jnp.isfinite(grad))
         upd, new = adam.update(jnp.where(ok, grad, 0.0), state, z)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), new, state)
         lam = jnp.where(ok, jax.nn.relu(lam + RHO * g), lam)
         return jnp.where(ok, z - lr * upd, z), new, lam, j, g
 
-    return step, adam
+    values = jnp.asarray(list(limits.values()), jnp.float64)
+    return (lambda z, state, lam, lr: step(z, state, lam, lr, values)), adam
 
 
 def make_score(space: Space, params: Params, goal: Goal, limits: dict):
-    """The jitted hard-contact score of z: (J, g, Metrics)."""
+    """The jitted hard-contact score of z: (J, g, Metrics); limit values as data."""
+    keys = tuple(limits)
 
     @jax.jit
-    def score(z):
+    def score(z, values):
         m = rollout(apply(params, space.layout(z)), temperature=goal.temperature).metrics
-        return goal.value(m), violations(m, limits), m
+        return goal.value(m), violations(m, keys, values), m
 
-    return score
+    values = jnp.asarray(list(limits.values()), jnp.float64)
+    return lambda z: score(z, values)
 
 
-def feasible(g, status) -> bool:
-    return int(status) == mx.OK and bool(np.all(np.asarray(g) <= 1e-9))
+def make_layout_score(params: Params, goal: Goal, limits: dict):
+    """The jitted hard-contact score of a Layout: (J, g, Metrics); limit values as data."""
+    keys = tuple(limits)
+
+    @jax.jit
+    def score(lay, values):
+        m = rollout(apply(params, lay), temperature=goal.temperature).metrics
+        return goal.value(m), violations(m, keys, values), m
+
+    values = jnp.asarray(list(limits.values()), jnp.float64)
+    return lambda lay: score(Layout(*(jnp.asarray(v, jnp.float64) for v in lay)), values)
+
+
+# ---------------------------------------------------------------- the catalogue
+
+# Passes of the rounding's coordinate search over the catalogue (each tries every
+# variable one grade or one position step each way).
+ROUNDING_PASSES = 2
+
+
+def snap(lay: Layout, grades, step: float | None, space: Space):
+    """The catalogue layout nearest ``lay``: each k to the nearest grade in log k (grade
+    indices (n,) per wall; ``grades`` None: the k of ``lay``, as they are), and free
+    positions, where ``step`` [m] is set, to multiples of it that keep ``space``'s least
+    gap and the tube (integers (n,); None otherwise)."""
+
+    def nearest(k):
+        if grades is None:
+            return np.asarray(k, np.float64)
+        logs = np.log(np.asarray(grades))
+        return np.abs(np.log(np.asarray(k))[:, None] - logs[None, :]).argmin(axis=1)
+
+    cells = None
+    if step is not None and "positions" in space.vary:
+        gap, top = (
+            math.ceil(space.min_gap / step - 1e-9),
+            math.floor(space.tube_length / step + 1e-9),
+        )
+        cells = np.rint(np.asarray(lay.positions) / step).astype(int)
+        for i in range(1, space.n):
+            cells[i] = max(cells[i], cells[i - 1] + gap)
+        cells[-1] = min(cells[-1], top)
+        for i in range(space.n - 2, -1, -1):
+            cells[i] = min(cells[i], cells[i + 1] - gap)
+        check(
+            "design.position_step_mm",
+            step * 1e3,
+            cells[0] >= 0,
+            f"fine enough to fit {space.n} gaskets {space.min_gap:g} m apart in the tube",
+        )
+    return nearest(lay.stiffness_left), nearest(lay.stiffness_right), cells
+
+
+def catalogue_layout(grades, left, right, cells, step, space: Space) -> Layout:
+    """The Layout of grade indices ``left``, ``right`` (``grades`` None: stiffnesses
+    themselves) and position cells (None: the space's fixed positions)."""
+    x = np.asarray(space.fixed_positions) if cells is None else np.asarray(cells) * step
+    if grades is None:
+        return Layout(left, right, x)
+    g = np.asarray(grades)
+    return Layout(g[left], g[right], x)
+
+
+def round_to_catalogue(lay: Layout, grades, step, space: Space, evaluate):
+    """A catalogue layout near ``lay`` by a coordinate search in hard contact: start at
+    ``snap``, try each grade index and position cell one step each way (only the
+    positions where ``grades`` is None), keep a move when
+    it betters the key (feasible first, then hard J; infeasible ones by their worst
+    violation), ROUNDING_PASSES passes. ``evaluate(Layout)`` → (J, g, Metrics).
+    Returns (Layout, whether it is feasible on the search, evaluations made)."""
+    left, right, cells = snap(lay, grades, step, space)
+    count = [0]
+
+    def key(left, right, cells):
+        count[0] += 1
+        j, g, m = evaluate(catalogue_layout(grades, left, right, cells, step, space))
+        j, g = float(j), np.asarray(g)
+        if feasible(g, mx.status(m)) and np.isfinite(j):
+            return (0, j)
+        return (1, float(np.max(g, initial=0.0)) if int(mx.status(m)) == mx.OK else math.inf)
+
+    best = key(left, right, cells)
+    gap = None if cells is None else math.ceil(space.min_gap / step - 1e-9)
+    top = None if cells is None else math.floor(space.tube_length / step + 1e-9)
+    for _ in range(ROUNDING_PASSES):
+        moved = False
+        searched = [] if grades is None else [left, right]
+        for arr in searched + ([] if cells is None else [cells]):
+            for i in range(space.n):
+                for d in (-1, 1):
+                    trial = arr.copy()
+                    trial[i] += d
+                    if arr is cells:
+                        lo = 0 if i == 0 else cells[i - 1] + gap
+                        hi = top if i == space.n - 1 else cells[i + 1] - gap
+                        if not lo <= trial[i] <= hi:
+                            continue
+                    elif not 0 <= trial[i] < len(grades):
+                        continue
+                    parts = [trial if a is arr else a for a in (left, right, cells)]
+                    k = key(*parts)
+                    if k < best:
+                        best, moved = k, True
+                        arr[i] = trial[i]
+        if not moved:
+            break
+    return catalogue_layout(grades, left, right, cells, step, space), best[0] == 0, count[0]
 
 
 # ---------------------------------------------------------------- the command's parts
 
-TABLE = ("objective", "pitch_sub_deg", "peak_load_N", "peak_gasket_force_N", "min_clearance_mm",
-         "pitch_uuv_deg", "vibration_load_N", "exit_speed_mps")  # fmt: skip
 STEPS = 40
 LR = 0.2
 
@@ -280,24 +329,29 @@ class Result:
     at_bounds: list  # one line per variable that ends on a bound
     steps: int
     interrupted: bool
-    best_params: Params | None
+    best_params: Params | None  # the catalogue layout where a catalogue is given
+    rounded: Candidate | None = None  # the continuous layout rounded to the catalogue
+    rounding_evaluations: int = 0
 
 
 def _candidate(params: Params, lay: Layout, goal: Goal, limits: dict) -> Candidate:
     p = apply(params, lay)
     m = _metrics(with_contact(p, "hard"), goal.temperature)
-    g = np.asarray(violations(m, limits))
+    g = np.asarray(violations(m, tuple(limits), tuple(limits.values())))
     s = mx.summary(m, p)
-    rows = []
-    for (k, limit), gi in zip(limits.items(), g):
-        value = s[CONSTRAINTS[k][0]]
-        rows.append({"key": k, "value": value, "limit": limit, "satisfied": bool(gi <= 1e-9),
-                     "active": bool(gi > -ACTIVE)})  # fmt: skip
+    constraint_rows = rows(s, g, limits)
     j = float(goal.value(m))
-    return Candidate({"stiffness_left": [float(v) for v in lay.stiffness_left],
-                      "stiffness_right": [float(v) for v in lay.stiffness_right],
-                      "positions": [float(v) for v in lay.positions]},
-                     j, s, rows, feasible(g, mx.status(m)))  # fmt: skip
+    return Candidate(
+        {
+            "stiffness_left": [float(v) for v in lay.stiffness_left],
+            "stiffness_right": [float(v) for v in lay.stiffness_right],
+            "positions": [float(v) for v in lay.positions],
+        },
+        j,
+        s,
+        constraint_rows,
+        feasible(g, mx.status(m)),
+    )
 
 
 def _bounds_hit(space: Space, lay: Layout) -> list:
@@ -332,7 +386,12 @@ def run(params: Params, table: DesignTable, weight: float, *, vibration_weight: 
     n = int(round(float(params.gaskets.count)))
     limits = table.limits
     x0 = np.asarray(geo.slot_positions(params.gaskets))[:n]
-    space = Space(n, float(params.tube.length), table.stiffness, table.min_gap_m, table.vary,
+    grades = table.stiffness_grades
+    stiffness = table.stiffness or (
+        (grades[0], grades[-1]) if grades is not None and len(grades) > 1 else STIFFNESS
+    )
+    min_gap = MIN_GAP if table.min_gap_m is None else table.min_gap_m
+    space = Space(n, float(params.tube.length), stiffness, min_gap, table.vary,
                   tuple(float(v) for v in x0))  # fmt: skip
     full_hard = with_contact(params, "hard")
     h0 = goal_for(params, weight, vibration_weight, temperature, "hard")
@@ -357,7 +416,7 @@ def run(params: Params, table: DesignTable, weight: float, *, vibration_weight: 
     def uniform_z(k):
         return space.start(np.full(n, k), np.full(n, k), x0)
 
-    lo, hi = table.stiffness
+    lo, hi = stiffness
     tried = {}
     for k in np.geomspace(lo, hi, 17):
         j, g, m = score(jnp.asarray(uniform_z(k)))
@@ -412,10 +471,21 @@ def run(params: Params, table: DesignTable, weight: float, *, vibration_weight: 
         if c.feasible:
             graded, lay = c, space.layout(jnp.asarray(zb))
             break
-    best_params = None if graded is None else apply(params, Layout(*(np.asarray(v) for v in lay)))
+    final = None if graded is None else Layout(*(np.asarray(v) for v in lay))
+    rounded, evaluations = None, 0
+    catalogue = grades is not None or table.position_step is not None
+    if graded is not None and catalogue:
+        evaluate = make_layout_score(with_contact(short, "hard"), h0, limits)
+        final, _, evaluations = round_to_catalogue(
+            final, grades, table.position_step, space, evaluate
+        )
+        rounded = _candidate(params, final, h0, limits)
+        if not rounded.feasible:
+            final = None
+    best_params = None if final is None else apply(params, final)
     return Result(weight, vibration_weight, n, table.vary, baseline, uniform, graded, history,
                   [] if graded is None else _bounds_hit(space, lay), len(history) - 1,
-                  interrupted, best_params)  # fmt: skip
+                  interrupted, best_params, rounded, evaluations)  # fmt: skip
 
 
 def as_dict(r: Result) -> dict:
@@ -424,7 +494,7 @@ def as_dict(r: Result) -> dict:
     def cand(c: Candidate | None):
         if c is None:
             return None
-        row = {"objective": c.objective} | {k: c.metrics.get(k) for k in TABLE[1:]}
+        row = design_table.column(c.objective, c.metrics)
         return {"layout": c.layout, "table": row, "constraints": c.constraints,
                 "feasible": c.feasible, "status": c.metrics["status"]}  # fmt: skip
 
@@ -433,40 +503,38 @@ def as_dict(r: Result) -> dict:
             "interrupted": r.interrupted, "baseline": cand(r.baseline),
             "best_uniform": cand(r.uniform), "graded": cand(r.graded),
             "graded_over_uniform": None if r.graded is None else r.graded.objective / r.uniform.objective,
+            "rounded": cand(r.rounded), "rounding_evaluations": r.rounding_evaluations,
+            "rounded_over_graded": None if r.rounded is None else r.rounded.objective / r.graded.objective,
             "at_bounds": r.at_bounds, "history": r.history}  # fmt: skip
-
-
-UNITS = {"objective": "", "pitch_sub_deg": "deg", "peak_load_N": "N", "peak_gasket_force_N": "N",
-         "min_clearance_mm": "mm", "pitch_uuv_deg": "deg", "vibration_load_N": "N",
-         "exit_speed_mps": "m/s"}  # fmt: skip
-LABELS = {"objective": "hard-mode J", "pitch_sub_deg": "sub-vehicle peak pitch",
-          "peak_load_N": "peak combined wall load", "peak_gasket_force_N": "peak single-gasket force",
-          "min_clearance_mm": "minimum wall clearance", "pitch_uuv_deg": "UUV peak pitch change",
-          "vibration_load_N": "vibration load (RMS high-pass)", "exit_speed_mps": "exit speed"}  # fmt: skip
 
 
 def report(r: Result) -> str:
     """The console table: baseline, best uniform and graded layouts in physical units."""
     cols = [("baseline", r.baseline), ("best uniform", r.uniform), ("graded", r.graded)]
-    lines = [f"graded layout, n = {r.count}, w = {r.weight:g}, varying {' and '.join(r.vary)}"
-             f"{', vibration weight ' + format(r.vibration_weight, 'g') if r.vibration_weight else ''}"
-             f" (hard contact, full run){'; interrupted' if r.interrupted else ''}",
-             f"  {'':32s}" + "".join(f"{name:>15s}" for name, _ in cols)]  # fmt: skip
-    for k in TABLE:
-        cells = []
-        for _, c in cols:
-            v = None if c is None else (c.objective if k == "objective" else c.metrics.get(k))
-            cells.append(f"{'n/a' if v is None else format(v, '.4g'):>15s}")
-        unit = f" [{UNITS[k]}]" if UNITS[k] else ""
-        lines.append(f"  {LABELS[k] + unit:32s}" + "".join(cells))
-    if r.graded is not None:
-        for row in r.graded.constraints:
-            state = "active" if row["active"] else "slack"
-            lines.append(f"  constraint design.{row['key']} = {row['limit']:g}: {row['value']:.4g} "
-                         f"({'holds' if row['satisfied'] else 'VIOLATED'}, {state})")  # fmt: skip
+    if r.rounded is not None:
+        cols.append(("catalogue", r.rounded))
+    lines = [
+        f"graded layout, n = {r.count}, w = {r.weight:g}, varying {' and '.join(r.vary)}"
+        f"{', vibration weight ' + format(r.vibration_weight, 'g') if r.vibration_weight else ''}"
+        f" (hard contact, full run){'; interrupted' if r.interrupted else ''}"
+    ]
+    lines += design_table.lines(
+        [
+            (name, None if c is None else design_table.column(c.objective, c.metrics))
+            for name, c in cols
+        ]
+    )
+    chosen = r.rounded if r.rounded is not None else r.graded
+    if chosen is not None:
+        lines += design_table.constraint_lines(chosen.constraints)
         lines.append(
             f"  graded J / best uniform J = {r.graded.objective / r.uniform.objective:.3f}"
         )
+        if r.rounded is not None:
+            lines.append(
+                f"  catalogue J / graded J = {r.rounded.objective / r.graded.objective:.3f}"
+                f" ({r.rounding_evaluations} hard-contact evaluations)"
+            )
     return "\n".join(lines)
 
 

@@ -24,8 +24,10 @@ import optax
 
 from optimize import design as dz
 from optimize import objective as ob
+from optimize.constraints import TOLERANCE, DesignTable
 from sepjax import batch
 from sepjax import metrics as mx
+from sepjax.keys import check
 
 HISTORY_COLUMNS = ("step", "objective", "pitch_term", "load_term", "stiffness", "count", "spacing")
 
@@ -59,12 +61,23 @@ def search_steps(base, exit_time: float) -> int:
     return int(min(n, sim.n_steps))
 
 
-def prepare(base, weights, *, temperature=ob.DEFAULT_TEMPERATURE, refs=None):
+def prepare(
+    base,
+    weights,
+    *,
+    temperature=ob.DEFAULT_TEMPERATURE,
+    refs=None,
+    table: DesignTable | None = None,
+):
     """Baselines of both modes for ``base`` (one per call; weights only rescale J).
 
     ``refs`` = (P₀ smooth, F₀ smooth, P₀ hard, F₀ hard, τ_P, τ_F, search steps)
     skips the baseline rollouts (used on resume so the objective is bit-identical).
+    ``table``: the config's ``[design]`` table: its limits enter J as penalties and
+    decide which hard-mode designs are valid; its count and stiffness bounds and
+    least gap narrow the search box.
     """
+    table = table or DesignTable({})
     base = dz.padded(base)
     hard = ob.with_mode(base, "hard")
     smooth = ob.with_mode(base, "smooth", relaxed_count=False)
@@ -81,13 +94,35 @@ def prepare(base, weights, *, temperature=ob.DEFAULT_TEMPERATURE, refs=None):
     n = int(refs[6])
 
     def obj(p, f):
-        return ob.Objective(w, p * ones, f * ones, tp * ones, tf * ones)
+        values = jnp.tile(jnp.asarray(table.values), (w.size, 1)) if table.keys else ()  # (K, L)
+        return ob.Objective(w, p * ones, f * ones, tp * ones, tf * ones, table.keys, values)
 
     def cut(p):
         return p.replace(sim=p.sim.replace(n_steps=n))
 
-    return Setup(base, cut(smooth), hard, dz.Bounds.for_params(base),
+    return Setup(base, cut(smooth), hard, bounds_for(base, table),
                  obj(ps, fs), obj(ph, fh), cut(hard)), refs  # fmt: skip
+
+
+def bounds_for(base, table: DesignTable) -> dz.Bounds:
+    """The search box for ``base`` narrowed by ``table``'s count, stiffness and least gap."""
+    kw = {}
+    if table.stiffness is not None:
+        kw["stiffness_min"], kw["stiffness_max"] = table.stiffness
+    if table.min_gap_m is not None:
+        kw["spacing_min"] = table.min_gap_m
+    wide = dz.Bounds.for_params(base, **kw)
+    if table.count is None:
+        return wide
+    lo, hi = (table.count, table.count) if isinstance(table.count, int) else table.count
+    check(
+        "design.count",
+        table.count,
+        wide.count_min <= lo and hi <= wide.count_max,
+        f"within [{wide.count_min:g}, {wide.count_max:g}], the counts whose least gap fits "
+        f"the tube and the optimiser's slots",
+    )
+    return wide.replace(count_min=float(lo), count_max=float(hi))
 
 
 ADAM = optax.scale_by_adam()
@@ -206,7 +241,8 @@ def screen_designs(bounds: dz.Bounds, n: int, seed: int = 0) -> np.ndarray:
     b = bounds
     counts = np.arange(np.ceil(b.count_min), np.floor(b.count_max) + 1)
     k_face = qmc.LatinHypercube(d=1, seed=seed + 1).random(len(counts))[:, 0]
-    face = np.column_stack([k_face, (counts - b.count_min) / (b.count_max - b.count_min),
+    span = max(b.count_max - b.count_min, 1.0)  # a fixed count (min = max) spans nothing
+    face = np.column_stack([k_face, (counts - b.count_min) / span,
                             np.ones(len(counts))])  # fmt: skip
     u = np.concatenate([face, qmc.LatinHypercube(d=3, seed=seed).random(n)])
     k = np.exp(np.log(b.stiffness_min) + u[:, 0] * np.log(b.stiffness_max / b.stiffness_min))
@@ -225,7 +261,7 @@ def screen(setup: Setup, n: int, seed: int = 0):
     block = k * N_CANDIDATES
     pad = -len(designs) % block
     padded = np.concatenate([designs, np.repeat(designs[-1:], pad, 0)])
-    pitch, load, pen, status = [], [], [], []
+    pitch, load, pen, status, worst = [], [], [], [], []
     for lo in range(0, len(padded), block):
         part = padded[lo : lo + block].reshape(k, N_CANDIDATES, 3)
         t = hard_terms(*(jnp.asarray(part[..., i]) for i in range(3)), setup.search, setup.obj_hard)
@@ -233,10 +269,13 @@ def screen(setup: Setup, n: int, seed: int = 0):
         load.append(np.asarray(t.load_term).ravel())
         pen.append(np.asarray(t.penalty).ravel())
         status.append(mx.status(t.metrics).ravel())
+        worst.append(np.asarray(t.violation).ravel())
     m = len(designs)
-    pitch, load, pen, status = (np.concatenate(a)[:m] for a in (pitch, load, pen, status))
+    pitch, load, pen, status, worst = (
+        np.concatenate(a)[:m] for a in (pitch, load, pen, status, worst)
+    )
     j = ob.combine(w[:, None], pitch, load, pen)  # (K, m): the weights' J of every design
-    pick = choose(j, np.broadcast_to(status, j.shape))
+    pick = choose(j, np.broadcast_to(status, j.shape), np.broadcast_to(worst, j.shape))
     return designs[pick], j[np.arange(k), pick]
 
 
@@ -274,17 +313,20 @@ def hard_terms(k, n, s, params, obj):
     (``sepjax.batch.spread``)."""
     shape = np.shape(k)
     flat = [np.asarray(a, np.float64).reshape(-1) for a in (k, n, s)]
-    per_design = jax.tree_util.tree_map(lambda v: np.repeat(np.asarray(v), shape[1]), obj)
+    per_design = jax.tree_util.tree_map(lambda v: np.repeat(np.asarray(v), shape[1], axis=0), obj)
     t = batch.spread(_hard_terms, (*flat, params, per_design), (True, True, True, False, True))
     return jax.tree_util.tree_map(lambda a: np.asarray(a).reshape(*shape, *np.shape(a)[1:]), t)
 
 
-def choose(objective, status):
+def choose(objective, status, violation=None):
     """Per row of (K, C) candidates, the index of the least finite J among the
-    valid ones (status ``metrics.OK``); a row without a valid candidate falls
-    back to its least finite J (its status then says why it failed)."""
+    valid ones (status ``metrics.OK`` and, where ``violation`` (K, C) is given,
+    every [design] limit met); a row without a valid candidate falls back to its
+    least finite J (its status or its constraints then say why it failed)."""
     j = np.where(np.isfinite(objective), objective, np.inf)
     valid = status == mx.OK
+    if violation is not None:
+        valid = valid & (np.asarray(violation) <= TOLERANCE)
     j = np.where(valid.any(axis=1, keepdims=True), np.where(valid, j, np.inf), j)
     return np.argmin(j, axis=1)
 
@@ -329,7 +371,7 @@ def pick_best(setup: Setup, c):
     candidate's hard J (K, N_CANDIDATES))."""
     t = hard_terms(*(jnp.asarray(c[..., i]) for i in range(3)), setup.search, setup.obj_hard)
     j = np.asarray(t.objective)
-    pick = choose(j, mx.status(t.metrics))
+    pick = choose(j, mx.status(t.metrics), t.violation)
     rows = np.arange(len(c))
     return c[rows, pick], jax.tree_util.tree_map(lambda a: np.asarray(a)[rows, pick], t), j
 
@@ -366,7 +408,13 @@ def verify(setup: Setup, designs):
     o = setup.obj_hard
     rows = []
     for i, d in enumerate(np.asarray(designs, np.float64)):
-        obj = ob.Objective(*(float(np.asarray(v)[i]) for v in
-                             (o.weight, o.pitch_ref, o.load_ref, o.tau_pitch, o.tau_load)))  # fmt: skip
+        obj = ob.Objective(
+            *(
+                float(np.asarray(v)[i])
+                for v in (o.weight, o.pitch_ref, o.load_ref, o.tau_pitch, o.tau_load)
+            ),
+            o.limit_keys,
+            np.asarray(o.limit_values)[i] if o.limit_keys else (),
+        )
         rows.append(ob.evaluate(dz.Design(*(np.asarray(v) for v in d)), setup.hard, obj))
     return jax.tree_util.tree_map(lambda *a: np.stack([np.asarray(v) for v in a]), *rows)

@@ -23,7 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from optimize import design as dz
-from sepjax._pytree import pytree_dataclass
+from optimize.constraints import violations
+from sepjax._pytree import pytree_dataclass, static
 from sepjax.integrate import rollout
 from sepjax.keys import check
 from sepjax.metrics import Metrics
@@ -41,6 +42,15 @@ class Objective:
     load_ref: float
     tau_pitch: float
     tau_load: float
+    # The [design] limits (constraints.CONSTRAINTS): the keys static, so a run
+    # without limits compiles the program it always did; the values data (L,).
+    limit_keys: tuple = static(())
+    limit_values: object = ()
+
+    @property
+    def limits(self) -> dict:
+        """{key: limit} of a concrete, unbatched Objective."""
+        return {k: float(v) for k, v in zip(self.limit_keys, np.ravel(self.limit_values))}
 
     def __post_init__(self):
         if isinstance(self.weight, jax.core.Tracer):
@@ -59,6 +69,7 @@ class Terms(NamedTuple):
     load_term: jnp.ndarray  # F/F₀ (unweighted)
     penalty: jnp.ndarray
     metrics: Metrics
+    violation: jnp.ndarray  # the largest normalised [design] violation; −inf without limits
 
 
 def with_mode(params, contact: str, relaxed_count: bool | None = None):
@@ -73,7 +84,8 @@ def with_mode(params, contact: str, relaxed_count: bool | None = None):
 
 
 def penalty(m: Metrics, d: dz.Design, params):
-    """Grows with negative wall/lip clearance and with the n-th gasket past the exit."""
+    """Grows with negative wall/lip clearance and with the n-th gasket past the exit
+    (``score`` adds the [design] limits' squared normalised violations, also × PENALTY)."""
     l_e = params.natural_length
     short = jax.nn.relu(-m.min_clearance) / l_e
     over = jax.nn.relu(params.gaskets.first + (d.count - 1) * d.spacing - params.tube.length)
@@ -90,7 +102,12 @@ def score(m: Metrics, d: dz.Design, p, obj: Objective) -> Terms:
     """J and its parts from the metrics ``m`` of design ``d`` run on ``p``."""
     pitch, load = m.soft_pitch / obj.pitch_ref, m.soft_load / obj.load_ref
     pen = penalty(m, d, p)
-    return Terms(combine(obj.weight, pitch, load, pen), pitch, load, pen, m)
+    worst = jnp.full((), -jnp.inf)
+    if obj.limit_keys:
+        g = violations(m, obj.limit_keys, obj.limit_values)
+        pen = pen + PENALTY * jnp.sum(jax.nn.relu(g) ** 2)
+        worst = jnp.max(g)
+    return Terms(combine(obj.weight, pitch, load, pen), pitch, load, pen, m, worst)
 
 
 def combine(weight, pitch_term, load_term, penalty):

@@ -95,7 +95,9 @@ def layout_figure(path: Path, r):
     plt = _plt()
     fig, axs = plt.subplots(1, 3, figsize=(15, 4.2), layout="constrained")
     for ax, side in zip(axs[:2], ("left", "right")):
-        for name, c, style in (("best uniform", r.uniform, "s--"), ("graded", r.graded, "o-")):
+        shown = (("best uniform", r.uniform, "s--"), ("graded", r.graded, "o-"),
+                 ("catalogue", r.rounded, "x:"))  # fmt: skip
+        for name, c, style in shown:
             if c is None:
                 continue
             ax.plot(c.layout["positions"], c.layout[f"stiffness_{side}"], style, ms=4,

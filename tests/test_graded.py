@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from conftest import SHORT, make_params
 
-from optimize import graded
+from optimize import constraints, graded
 
 
-def _space(p, vary=graded.VARY, min_gap=0.05):
+def _space(p, vary=constraints.VARY, min_gap=0.05):
     n = int(p.gaskets.count)
     x0 = tuple(float(v) for v in np.asarray(p.gaskets.first + np.arange(n) * p.gaskets.spacing))
     return graded.Space(n, float(p.tube.length), graded.STIFFNESS, min_gap, vary, x0)
@@ -44,11 +44,12 @@ def test_every_design_vector_is_a_valid_layout_and_the_start_maps_back():
     ({"max_vibration_N": "low"}, "design.max_vibration_N = 'low': must be a finite number"),
     ({"stiffness": [5e6, 5e4]}, "design.stiffness = [5000000.0, 50000.0]: must be [lo, hi]"),
     ({"count": 2.5}, "design.count = 2.5: must be an integer >= 2"),
+    ({"count": [20, 10]}, "design.count = [20, 10]: must be an integer >= 2 (fixed) or [lo, hi]"),
     ({"vary": ["count"]}, "design.vary = ['count']: must be a non-empty list"),
 ])  # fmt: skip
 def test_a_bad_design_table_is_one_line(table, message):
     with pytest.raises(ValueError) as e:
-        graded.DesignTable.read(table)
+        constraints.DesignTable.read(table)
     assert str(e.value).startswith(message) and "\n" not in str(e.value)
 
 
@@ -64,7 +65,11 @@ def test_the_reverse_mode_gradient_matches_central_differences(short_params):
     @jax.jit
     def f(z):
         m = graded.rollout(graded.apply(p, space.layout(z)), temperature=goal.temperature).metrics
-        return graded.lagrangian(goal.value(m), graded.violations(m, lim), jnp.asarray([0.5]))
+        return graded.lagrangian(
+            goal.value(m),
+            constraints.violations(m, tuple(lim), tuple(lim.values())),
+            jnp.asarray([0.5]),
+        )
 
     z0 = jnp.asarray(space.start(np.full(20, 5e5), np.full(20, 5e5), space.fixed_positions))
     z0 = z0 + 0.3 * jnp.sin(jnp.arange(space.size))  # off the uniform point
@@ -77,13 +82,19 @@ def test_the_reverse_mode_gradient_matches_central_differences(short_params):
         assert g[i] == pytest.approx(fd, rel=1e-3), (i, g[i], fd)
 
 
+GRADES = (5e4, 1e5, 2e5, 5e5, 1e6, 2e6, 5e6)  # a catalogue [N/m]
+
+
 @pytest.fixture(scope="module")
 def graded_run(tmp_path_factory):
     from optimize import cli
 
     out = tmp_path_factory.mktemp("graded") / "run"
     cfg = out.parent / "design.toml"
-    cfg.write_text('[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\n')
+    cfg.write_text(
+        '[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\n'
+        f"stiffness_grades = {list(GRADES)}\n"
+    )
     sets = [a for s in SHORT for a in ("--set", s)]
     code = cli.main([str(cfg), "--weight", "0.5", "--layout", "graded", "--steps", "3",
                      "--out", str(out), "--no-plots", *sets])  # fmt: skip
@@ -103,16 +114,24 @@ def test_a_graded_run_returns_a_hard_feasible_design_that_simulate_reproduces(gr
     assert g["table"]["min_clearance_mm"] >= 14.0
     assert g["table"]["objective"] <= r["best_uniform"]["table"]["objective"]
     assert len(g["layout"]["stiffness_left"]) == 20
-    # best.toml runs, and hard-mode simulate gives the metrics result.json reports
+    # rounded to the catalogue: every k a grade, still feasible, its J against the graded one
+    c = r["rounded"]
+    assert c["feasible"] and all(row["satisfied"] for row in c["constraints"])
+    assert set(c["layout"]["stiffness_left"] + c["layout"]["stiffness_right"]) <= set(GRADES)
+    assert c["layout"]["positions"] == g["layout"]["positions"]  # vary = ["stiffness"]
+    assert r["rounded_over_graded"] == c["table"]["objective"] / g["table"]["objective"]
+    assert r["rounding_evaluations"] > 40  # at least one pass over the 40 stiffnesses
+    # best.toml is the catalogue layout; hard-mode simulate gives the metrics reported
     sim = tmp_path / "sim"
     assert cli.main(["simulate", str(out / "best.toml"), "--set", 'sim.contact="hard"',
                      "--out", str(sim), "--no-plots"]) == 0  # fmt: skip
     s = json.loads((sim / "summary.json").read_text())
     for k in ("pitch_sub_deg", "peak_load_N", "min_clearance_mm", "vibration_load_N"):
-        assert s[k] == pytest.approx(g["table"][k], rel=1e-12), k
+        assert s[k] == pytest.approx(c["table"][k], rel=1e-12), k
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("graded")  # the fixture's programs: only the limit's value differs
 def test_an_infeasible_design_table_exits_non_zero_with_one_line(tmp_path, capsys):
     from optimize import cli
 
@@ -125,3 +144,20 @@ def test_an_infeasible_design_table_exits_non_zero_with_one_line(tmp_path, capsy
     errors = [x for x in capsys.readouterr().err.splitlines() if x.startswith("optimize: error")]
     assert len(errors) == 1 and "no layout met every [design] constraint" in errors[0]
     assert json.loads((tmp_path / "run" / "result.json").read_text())["graded"] is None
+
+
+def test_snapping_keeps_the_least_gap_and_the_tube():
+    p = make_params()
+    space = _space(p, min_gap=0.1)
+    x = np.array(space.fixed_positions)
+    x[3] = x[2] + 0.101  # two gaskets just over the least gap apart
+    lay = graded.Layout(np.full(20, 3.1e5), np.full(20, 7.7e5), x)
+    left, right, cells = graded.snap(lay, (1e5, 3e5, 1e6), 0.025, space)
+    assert left.tolist() == [1] * 20 and right.tolist() == [2] * 20  # nearest in log k
+    xs = cells * 0.025
+    assert np.all(np.diff(xs) >= 0.1 - 1e-12) and xs[-1] <= float(p.tube.length)
+    assert np.abs(xs - x).max() < 0.05
+    with pytest.raises(
+        ValueError, match="design.position_step_mm = 1000.0: must be fine enough to fit 20 gaskets"
+    ):
+        graded.snap(lay, (1e5,), 1.0, space)

@@ -278,3 +278,72 @@ def test_objective_png_marks_the_hard_mode_j_of_each_integer_design(tmp_path):
         assert (line.get_xdata()[0], line.get_ydata()[0]) == (step, j)
     np.testing.assert_array_equal(fig_d.axes[1].get_lines()[0].get_ydata(), 2.0)  # n held
     assert (tmp_path / "objective.png").stat().st_size > 0
+
+
+def test_a_design_that_breaks_a_design_limit_is_never_chosen():
+    j = np.array([[0.4, 0.6, 0.9]])
+    ok = np.full((1, 3), mx.OK)
+    # The best J breaks its limit (g > 0): the best design that meets every limit wins.
+    assert list(loop.choose(j, ok, np.array([[0.3, -0.1, -0.5]]))) == [1]
+    assert list(loop.choose(j, ok, np.array([[0.3, 1e-12, -0.5]]))) == [1]  # on the limit
+    # Without limits (violation −inf) the choice is the plain one.
+    assert list(loop.choose(j, ok, np.full((1, 3), -np.inf))) == [0]
+
+
+def test_the_design_table_narrows_the_uniform_search_box(short_params):
+    from optimize.constraints import DesignTable
+
+    base = dz.padded(short_params)
+    wide = loop.bounds_for(base, DesignTable({}))
+    assert wide == dz.Bounds.for_params(base)
+    b = loop.bounds_for(base, DesignTable.read({"count": 12, "stiffness": [1e5, 2e6],
+                                                "min_gap_m": 0.08}))  # fmt: skip
+    assert (b.count_min, b.count_max) == (12.0, 12.0)
+    assert (b.stiffness_min, b.stiffness_max, b.spacing_min) == (1e5, 2e6, 0.08)
+    assert loop.screen_designs(b, 8)[:, 1].tolist() == [12.0] * 9  # one count on the face
+    r = loop.bounds_for(base, DesignTable.read({"count": [4, 9]}))
+    assert (r.count_min, r.count_max) == (4.0, 9.0)
+    with pytest.raises(ValueError, match=r"design.count = \[4, 99\]: must be within \[2, "):
+        loop.bounds_for(base, DesignTable.read({"count": [4, 99]}))
+
+
+def _design_toml(tmp_path, **limits):
+    path = tmp_path / "design.toml"
+    path.write_text("[design]\n" + "".join(f"{k} = {v}\n" for k, v in limits.items()))
+    return path
+
+
+@W05  # beside the w05 run: the unconstrained optimum it is measured against
+@pytest.mark.slow
+def test_the_uniform_optimiser_honours_a_clearance_limit(w05, tmp_path, capsys):
+    free = json.loads((w05 / "result.json").read_text())
+    assert free["metrics"]["min_clearance_mm"] < 10  # the free optimum keeps too little
+    out = tmp_path / "run"
+    cfg = _design_toml(tmp_path, min_clearance_mm=10)
+    assert run(str(cfg), "--weight", "0.5", "--steps", "12", "--out", str(out), "--no-plots") == 0
+    r = json.loads((out / "result.json").read_text())
+    [row] = r["constraints"]
+    assert row["key"] == "min_clearance_mm" and row["limit"] == 10 and row["satisfied"]
+    assert r["feasible"] and r["metrics"]["min_clearance_mm"] >= 10 == row["limit"]
+    assert row["value"] == r["metrics"]["min_clearance_mm"]
+    assert r["objective"] > free["objective"]  # the limit costs J
+    printed = capsys.readouterr().out
+    assert "design.min_clearance_mm = 10: " in printed and "minimum wall clearance [mm]" in printed
+    assert r["table"]["design"]["min_clearance_mm"] == row["value"]
+    assert r["table"]["baseline"]["objective"] == pytest.approx(1.0, rel=1e-9)
+    # best.toml is the constrained design, and reruns to its clearance
+    sim = tmp_path / "sim"
+    assert (
+        sepjax_cli.main(["simulate", str(out / "best.toml"), "--out", str(sim), "--no-plots"]) == 0
+    )
+    summary = json.loads((sim / "summary.json").read_text())
+    assert summary["min_clearance_mm"] == pytest.approx(row["value"], rel=1e-9)
+    # an impossible limit (more than the 20 mm radial gap): exit 4, one line, nothing feasible
+    out = tmp_path / "none"
+    cfg = _design_toml(tmp_path, min_clearance_mm=25)
+    argv = (str(cfg), "--weight", "0.5", "--steps", "1", "--screen", "4", "--out", str(out))
+    assert run(*argv, "--no-plots") == 4
+    err = [line for line in capsys.readouterr().err.splitlines() if "error" in line]
+    assert err == [err[0]] and "no design met every [design] limit" in err[0]
+    r = json.loads((out / "result.json").read_text())
+    assert not r["feasible"] and not r["constraints"][0]["satisfied"]
