@@ -55,11 +55,19 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     backend = jax.default_backend()
     if backend == "cpu" and not a.allow_cpu:
-        print("accelerator.py: JAX sees no accelerator (backend cpu); the row needs a GPU "
-              "(--allow-cpu runs it anyway)", file=sys.stderr)  # fmt: skip
+        print(
+            "accelerator.py: JAX sees no accelerator (backend cpu); the row needs a GPU "
+            "(--allow-cpu runs it anyway)",
+            file=sys.stderr,
+        )
         return 2
-    res = {"date": time.strftime("%Y-%m-%d"), "jax": jax.__version__, "backend": backend,
-           "devices": [str(d) for d in jax.devices()], "dtype": "float64"}  # fmt: skip
+    res = {
+        "date": time.strftime("%Y-%m-%d"),
+        "jax": jax.__version__,
+        "backend": backend,
+        "devices": [str(d) for d in jax.devices()],
+        "dtype": "float64",
+    }
     for b in a.sizes:
         stacked = family(b)
         chunk = min(b, a.chunk)

@@ -42,15 +42,30 @@ from sepjax.config import Config  # noqa: E402
 from sepjax.integrate import initial_state  # noqa: E402
 
 CASE = (*PEER_CASE, "sim.duration=1.0")
-VARIANTS = [(mode, slots, chunk) for mode in ("hard", "smooth")
-            for slots, chunk in ((40, 8), (40, 32), (40, 128), (20, 128))]  # fmt: skip
+VARIANTS = [
+    (mode, slots, chunk)
+    for mode in ("hard", "smooth")
+    for slots, chunk in ((40, 8), (40, 32), (40, 128), (20, 128))
+]
 
 
 def stacked(mode, slots, chunk):
-    return batch.stack([prepare(Config.load(None, [*CASE, f'sim.contact="{mode}"',
-                                                   f"gaskets.max_count={slots}",
-                                                   f"gaskets.stiffness={5e5 * (1 + 0.5 * i / chunk)}"]))[0]
-                        for i in range(chunk)])  # fmt: skip
+    return batch.stack(
+        [
+            prepare(
+                Config.load(
+                    None,
+                    [
+                        *CASE,
+                        f'sim.contact="{mode}"',
+                        f"gaskets.max_count={slots}",
+                        f"gaskets.stiffness={5e5 * (1 + 0.5 * i / chunk)}",
+                    ],
+                )
+            )[0]
+            for i in range(chunk)
+        ]
+    )
 
 
 def main():
@@ -88,7 +103,11 @@ def main():
     times["numba"] = []
     for r in range(a.rounds):
         for v in VARIANTS:
-            times[v].append(best_of_two(lambda s=inputs[v], c=v[2]: batch.evaluate(s, chunk=c, devices=dev).status))  # fmt: skip
+            times[v].append(
+                best_of_two(
+                    lambda s=inputs[v], c=v[2]: batch.evaluate(s, chunk=c, devices=dev).status
+                )
+            )
         times["numba"].append(best_of_two(numba_run))
         print(f"round {r + 1}/{a.rounds} done", file=sys.stderr)
 
@@ -109,9 +128,13 @@ def main():
         fits[mode] = {"fixed_ns_per_chunk_step": a0, "ns_per_sample_step": b}
         print(f"{mode}: fixed {a0 / 1e3:.1f} µs per chunk-step, {b:.0f} ns per sample-step")
     if a.json:
-        out = {"n_steps": n_steps, "rounds": a.rounds, "numba_ns_per_step": numba_ns,
-               "ns_per_sample_step": {f"{m}_{s}slots_chunk{c}": x for (m, s, c), x in ns.items()},
-               "fits": fits}  # fmt: skip
+        out = {
+            "n_steps": n_steps,
+            "rounds": a.rounds,
+            "numba_ns_per_step": numba_ns,
+            "ns_per_sample_step": {f"{m}_{s}slots_chunk{c}": x for (m, s, c), x in ns.items()},
+            "fits": fits,
+        }
         a.json.write_text(json.dumps(out, indent=2) + "\n")
 
 

@@ -31,8 +31,16 @@ def free_port() -> int:
 
 def sweep_args(n_points: int, chunk: int) -> list[str]:
     k = [f"{2.5e5 * (1 + 3 * i / (n_points - 1)):.6g}" for i in range(n_points)]
-    return ["sweep", "--grid", "gaskets.stiffness=" + ",".join(k), "--chunk", str(chunk),
-            "--no-plots", "--set", 'sim.contact="hard"']  # fmt: skip
+    return [
+        "sweep",
+        "--grid",
+        "gaskets.stiffness=" + ",".join(k),
+        "--chunk",
+        str(chunk),
+        "--no-plots",
+        "--set",
+        'sim.contact="hard"',
+    ]
 
 
 def pareto_args(k: int, steps: int) -> list[str]:
@@ -50,10 +58,23 @@ def run(setting: str, args: list[str], out: Path, cache: Path, module: str = "se
         subprocess.run(cmd, env=env, check=True, capture_output=True)
     else:
         port = free_port()
-        procs = [subprocess.Popen([*cmd, "--coordinator", f"127.0.0.1:{port}",
-                                   "--num-processes", "2", "--process-id", str(i)], env=env,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-                 for i in range(2)]  # fmt: skip
+        procs = [
+            subprocess.Popen(
+                [
+                    *cmd,
+                    "--coordinator",
+                    f"127.0.0.1:{port}",
+                    "--num-processes",
+                    "2",
+                    "--process-id",
+                    str(i),
+                ],
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+            for i in range(2)
+        ]
         if any(p.wait(timeout=1800) for p in procs):
             raise SystemExit(f"{setting}: a process failed")
     return time.perf_counter() - t
@@ -82,8 +103,11 @@ def main():
             cold = run(setting, args, Path(tmp) / "out", cache, module)
             warm = run(setting, args, Path(tmp) / "out", cache, module)
             res[setting] = {"cold_s": cold, "warm_s": warm, f"{unit}_per_s_warm": count / warm}
-            print(f"{setting}: {cold:.1f} s cold, {warm:.1f} s with its programs cached, "
-                  f"{count / warm:.2f} {unit}/s", flush=True)  # fmt: skip
+            print(
+                f"{setting}: {cold:.1f} s cold, {warm:.1f} s with its programs cached, "
+                f"{count / warm:.2f} {unit}/s",
+                flush=True,
+            )
     if a.json:
         a.json.write_text(json.dumps(res, indent=2) + "\n")
 

@@ -45,8 +45,9 @@ def peak_rss_mb():
 
 
 def rss_of(index):
-    out = subprocess.run([sys.executable, __file__, "--only", str(index)], check=True,
-                         capture_output=True, text=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, __file__, "--only", str(index)], check=True, capture_output=True, text=True
+    ).stdout
     return float(out.split()[-1])
 
 
@@ -55,8 +56,11 @@ def main():
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--rss", action="store_true")
     ap.add_argument("--only", type=int, help=argparse.SUPPRESS)
-    ap.add_argument("--xla-default", action="store_true",
-                    help="XLA's default path instead of the commands' (sepjax.xla_cpu)")  # fmt: skip
+    ap.add_argument(
+        "--xla-default",
+        action="store_true",
+        help="XLA's default path instead of the commands' (sepjax.xla_cpu)",
+    )
     args = ap.parse_args()
     if not args.xla_default:
         xla_cpu.configure()  # before the first computation; --only children inherit it
@@ -77,7 +81,7 @@ def main():
         "J + gradient, forward mode, 2 tangents (optimiser)": jax.jit(
             lambda d: ob.value_and_grad_z(
                 dz.to_unconstrained(d, bounds), d.count, bounds, exact, obj
-            )  # fmt: skip
+            )
         ),
         "J + gradient, reverse mode (jax.grad)": jax.jit(
             jax.value_and_grad(lambda d: ob.terms(d, params, obj).objective)

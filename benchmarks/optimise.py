@@ -39,8 +39,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 if "--xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                               f" --xla_force_host_platform_device_count={os.cpu_count()}")  # fmt: skip
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "")
+        + f" --xla_force_host_platform_device_count={os.cpu_count()}"
+    )
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -112,9 +114,23 @@ def optimiser(weight: float, cache: Path) -> tuple[float, float, dict]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "optimize", "--weight", str(weight), "--out",
-                        str(out), "--no-plots"], check=True, cwd=ROOT, env=env,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "optimize",
+                "--weight",
+                str(weight),
+                "--out",
+                str(out),
+                "--no-plots",
+            ],
+            check=True,
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         seconds = time.perf_counter() - t0
         r = json.loads((out / "result.json").read_text())
     return seconds, r["objective"], r["design"]
@@ -130,12 +146,19 @@ def main():
     setup, _ = loop.prepare(base, [0.5])
     obj = jax.tree_util.tree_map(lambda v: float(np.asarray(v)[0]), setup.obj_hard)
     designs = grid_designs(setup.bounds, a.quick)
-    res = {"date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()}, "
-           f"{os.cpu_count()} cores, {platform.system()}", "jax": jax.__version__,
-           "devices": jax.device_count(), "grid_points": len(designs),
-           "search_steps": int(setup.search.sim.n_steps), "full_steps": int(setup.hard.sim.n_steps)}  # fmt: skip
-    print(f"grid: {len(designs)} designs; search {res['search_steps']} of "
-          f"{res['full_steps']} steps; {jax.device_count()} host devices")  # fmt: skip
+    res = {
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.system()}",
+        "jax": jax.__version__,
+        "devices": jax.device_count(),
+        "grid_points": len(designs),
+        "search_steps": int(setup.search.sim.n_steps),
+        "full_steps": int(setup.hard.sim.n_steps),
+    }
+    print(
+        f"grid: {len(designs)} designs; search {res['search_steps']} of "
+        f"{res['full_steps']} steps; {jax.device_count()} host devices"
+    )
     runs = (
         ("grid_full", setup.hard),
         ("grid_search_length", setup.search),
@@ -143,10 +166,15 @@ def main():
     )  # the last reuses the program
     for name, p in runs:
         s, best, failed = grid_search(p, designs, obj, a.weights)
-        res[name] = {"seconds": s, "failed": failed,
-                     "best": {str(w): {"J": j, "design": d} for w, (j, d) in best.items()}}  # fmt: skip
-        print(f"{name}: {s:.1f} s, {failed} failed; best J "
-              + ", ".join(f"w={w:g}: {j:.5f}" for w, (j, _) in best.items()))  # fmt: skip
+        res[name] = {
+            "seconds": s,
+            "failed": failed,
+            "best": {str(w): {"J": j, "design": d} for w, (j, d) in best.items()},
+        }
+        print(
+            f"{name}: {s:.1f} s, {failed} failed; best J "
+            + ", ".join(f"w={w:g}: {j:.5f}" for w, (j, _) in best.items())
+        )
     res["numba_grid_s"] = numba_grid(setup.hard, designs)
     print(f"numba grid (one core, full length): {res['numba_grid_s']:.1f} s")
     res["optimiser"] = {}
@@ -155,10 +183,18 @@ def main():
             s, j, d = optimiser(w, Path(cache))  # an empty cache: every program compiles
             warm, j2, _ = optimiser(w, Path(cache))  # the same run again, programs cached
         ref = res["grid_full"]["best"][str(w)]["J"]
-        res["optimiser"][str(w)] = {"seconds": s, "seconds_cached": warm, "J": j, "design": d,
-                                    "vs_grid": j / ref - 1, "same_J_cached": j2 == j}  # fmt: skip
-        print(f"optimiser w={w:g}: {s:.1f} s ({warm:.1f} s with its programs cached), hard J "
-              f"{j:.5f} ({100 * (j / ref - 1):+.2f} % against the grid's best), design {d}")  # fmt: skip
+        res["optimiser"][str(w)] = {
+            "seconds": s,
+            "seconds_cached": warm,
+            "J": j,
+            "design": d,
+            "vs_grid": j / ref - 1,
+            "same_J_cached": j2 == j,
+        }
+        print(
+            f"optimiser w={w:g}: {s:.1f} s ({warm:.1f} s with its programs cached), hard J "
+            f"{j:.5f} ({100 * (j / ref - 1):+.2f} % against the grid's best), design {d}"
+        )
     if a.json:
         a.json.write_text(json.dumps(res, indent=1) + "\n")
 

@@ -34,8 +34,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 # One XLA host device per core, so the batch rows shard over both cores (the
 # single-rollout rows run on device 0 as before).
 if "--xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                               f" --xla_force_host_platform_device_count={os.cpu_count()}")  # fmt: skip
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "")
+        + f" --xla_force_host_platform_device_count={os.cpu_count()}"
+    )
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -84,8 +86,11 @@ def peak_rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-CASES = {"forward": "smooth forward rollout", "forward_hard": "hard forward rollout",
-         "gradient": "J and its gradient (forward mode)"}  # fmt: skip
+CASES = {
+    "forward": "smooth forward rollout",
+    "forward_hard": "hard forward rollout",
+    "gradient": "J and its gradient (forward mode)",
+}
 
 
 def one_case(name):
@@ -103,8 +108,12 @@ def one_case(name):
 
 def rss(name, xla_default=False):
     flags = ["--xla-default"] if xla_default else []
-    out = subprocess.run([sys.executable, __file__, "--only", name, *flags], capture_output=True,
-                         text=True, check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, __file__, "--only", name, *flags],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     return float(out.split()[-1])
 
 
@@ -134,14 +143,32 @@ def step_body_size(compiled_text: str) -> tuple[int, int]:
             cur = None
         elif cur is not None and "=" in line:
             cur.append(line)
-    inner = [comps[b] for b in re.findall(r"body=%?([\w.\-]+)", compiled_text)
-             if b in comps and not any(" while(" in x for x in comps[b])]  # fmt: skip
+    inner = [
+        comps[b]
+        for b in re.findall(r"body=%?([\w.\-]+)", compiled_text)
+        if b in comps and not any(" while(" in x for x in comps[b])
+    ]
     body = max(inner, key=len)
     return len(body), sum(" fusion(" in x for x in body)
 
 
-TRANSCENDENTAL = {"exp", "exp2", "log", "log1p", "expm1", "sin", "cos", "tan", "atan2", "sqrt",
-                  "rsqrt", "tanh", "logistic", "pow", "erf"}  # fmt: skip
+TRANSCENDENTAL = {
+    "exp",
+    "exp2",
+    "log",
+    "log1p",
+    "expm1",
+    "sin",
+    "cos",
+    "tan",
+    "atan2",
+    "sqrt",
+    "rsqrt",
+    "tanh",
+    "logistic",
+    "pow",
+    "erf",
+}
 
 
 def count_transcendentals(params):
@@ -189,17 +216,25 @@ def main():
     ap.add_argument("--quick", action="store_true", help="one repetition of each case")
     ap.add_argument("--json", type=Path, help="write the results here")
     ap.add_argument("--only", help=argparse.SUPPRESS)
-    ap.add_argument("--xla-default", action="store_true",
-                    help="XLA's default path instead of the commands' (sepjax.xla_cpu)")  # fmt: skip
+    ap.add_argument(
+        "--xla-default",
+        action="store_true",
+        help="XLA's default path instead of the commands' (sepjax.xla_cpu)",
+    )
     a = ap.parse_args()
     if not a.xla_default:
         xla_cpu.configure()  # before the first computation (the --only children get the flag)
     if a.only:
         return one_case(a.only)
     rep = 1 if a.quick else 5
-    res: dict = {"date": time.strftime("%Y-%m-%d"), "machine": f"{platform.processor() or platform.machine()}, "
-                 f"{os.cpu_count()} cores, {platform.system()}", "jax": jax.__version__, "quick": a.quick,
-                 "xla_path": "default" if a.xla_default else "commands"}  # fmt: skip
+    res: dict = {
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} cores, {platform.system()}",
+        "jax": jax.__version__,
+        "quick": a.quick,
+        "xla_path": "default" if a.xla_default else "commands",
+    }
     p = params_for()
     ph = params_for('sim.contact="hard"')
     n_steps = p.sim.n_steps
@@ -232,15 +267,19 @@ def main():
     res["step_body_instructions"], res["step_body_kernels"] = step_body_size(
         select_form.lower(p, tau).compile().as_text()
     )
-    print(f"sepjax forward: compile {res['compile_s']:.2f} s, smooth {res['forward_s']:.3f} s, "
-          f"hard {res['forward_hard_s']:.3f} s, error {res['forward_error_q']:.2e}")  # fmt: skip
+    print(
+        f"sepjax forward: compile {res['compile_s']:.2f} s, smooth {res['forward_s']:.3f} s, "
+        f"hard {res['forward_hard_s']:.3f} s, error {res['forward_error_q']:.2e}"
+    )
     # the full default physics (added mass, nose lift), which the peers do not have
     pf, pfh = params_for(peer=False), params_for('sim.contact="hard"', peer=False)
     simulate(pf), simulate(pfh)
     res["forward_full_physics_s"] = median_time(lambda: simulate(pf), rep)
     res["forward_full_physics_hard_s"] = median_time(lambda: simulate(pfh), rep)
-    print(f"sepjax forward, full default physics: smooth {res['forward_full_physics_s']:.3f} s, "
-          f"hard {res['forward_full_physics_hard_s']:.3f} s")  # fmt: skip
+    print(
+        f"sepjax forward, full default physics: smooth {res['forward_full_physics_s']:.3f} s, "
+        f"hard {res['forward_full_physics_hard_s']:.3f} s"
+    )
 
     # gradient of J
     obj = ob.baseline(p, 0.5)
@@ -264,9 +303,11 @@ def main():
     res["step_body_instructions_jvp"], res["step_body_kernels_jvp"] = step_body_size(
         jax.jit(grad_select).lower(d, sm, obj).compile().as_text()
     )
-    print(f"RK4 step body: {res['step_body_instructions']} instructions, "
-          f"{res['step_body_kernels']} kernels; with 3 tangents "
-          f"{res['step_body_instructions_jvp']}, {res['step_body_kernels_jvp']}")  # fmt: skip
+    print(
+        f"RK4 step body: {res['step_body_instructions']} instructions, "
+        f"{res['step_body_kernels']} kernels; with 3 tangents "
+        f"{res['step_body_instructions_jvp']}, {res['step_body_kernels_jvp']}"
+    )
     grad_c(d, sm, obj)
     res["gradient_s"] = median_time(lambda: grad_c(d, sm, obj), rep)
     print(f"gradient: compile {res['grad_compile_s']:.2f} s, {res['gradient_s']:.3f} s")
@@ -287,10 +328,14 @@ def main():
     res["numba_error_q"] = q_error(y_nb, ref)
     res["numba_vs_sepjax_q"] = q_error(y_nb, np.asarray(simulate(p).trajectory.y))
     if res["numba_vs_sepjax_q"] > 1e-9:
-        raise SystemExit(f"the numba loop differs from sepjax by {res['numba_vs_sepjax_q']:.2e}: "
-                         "it no longer integrates sepjax's equations under PEER_CASE")  # fmt: skip
-    print(f"numba: first call {res['numba_compile_s']:.2f} s, {res['numba_forward_s']:.3f} s, "
-          f"error {res['numba_error_q']:.2e}, differs from sepjax by {res['numba_vs_sepjax_q']:.1e}")  # fmt: skip
+        raise SystemExit(
+            f"the numba loop differs from sepjax by {res['numba_vs_sepjax_q']:.2e}: "
+            "it no longer integrates sepjax's equations under PEER_CASE"
+        )
+    print(
+        f"numba: first call {res['numba_compile_s']:.2f} s, {res['numba_forward_s']:.3f} s, "
+        f"error {res['numba_error_q']:.2e}, differs from sepjax by {res['numba_vs_sepjax_q']:.1e}"
+    )
 
     # scipy, with the numba RHS and with the same RHS as plain Python
     from benchmarks.peers import adaptive
@@ -304,8 +349,10 @@ def main():
     t, (y_py, _) = timed(lambda: scipy_run(nm.rhs.py_func))
     res["scipy_python_rhs_forward_s"] = t
     res["scipy_python_rhs_error_q"] = q_error(y_py, ref)
-    print(f"scipy RK45 rtol 1e-8: numba RHS {res['scipy_forward_s']:.2f} s, Python RHS "
-          f"{res['scipy_python_rhs_forward_s']:.1f} s ({nfev} evaluations), error {res['scipy_error_q']:.2e}")  # fmt: skip
+    print(
+        f"scipy RK45 rtol 1e-8: numba RHS {res['scipy_forward_s']:.2f} s, Python RHS "
+        f"{res['scipy_python_rhs_forward_s']:.1f} s ({nfev} evaluations), error {res['scipy_error_q']:.2e}"
+    )
 
     # diffrax
     for key, adapt in (("diffrax_fixed", False), ("diffrax_adaptive", True)):
@@ -316,8 +363,10 @@ def main():
         y_dx = compiled(p)
         res[f"{key}_forward_s"] = median_time(lambda c=compiled: c(p), rep)
         res[f"{key}_error_q"] = q_error(y_dx, ref)
-        print(f"{key}: compile {res[f'{key}_compile_s']:.2f} s, {res[f'{key}_forward_s']:.3f} s, "
-              f"error {res[f'{key}_error_q']:.2e}")  # fmt: skip
+        print(
+            f"{key}: compile {res[f'{key}_compile_s']:.2f} s, {res[f'{key}_forward_s']:.3f} s, "
+            f"error {res[f'{key}_error_q']:.2e}"
+        )
     res["diffrax_forward_s"] = res["diffrax_fixed_forward_s"]
 
     # transcendental bound
@@ -326,18 +375,22 @@ def main():
     res["transcendentals_per_step"] = 4 * n_tr
     res["exp_ns"] = ns
     res["transcendental_bound_s"] = 4 * n_tr * n_steps * ns * 1e-9
-    print(f"transcendentals: {4 * n_tr} per step (all {int(p.gaskets.max_count)} slots), "
-          f"{ns:.2f} ns each → bound {res['transcendental_bound_s']:.3f} s")  # fmt: skip
+    print(
+        f"transcendentals: {4 * n_tr} per step (all {int(p.gaskets.max_count)} slots), "
+        f"{ns:.2f} ns each → bound {res['transcendental_bound_s']:.3f} s"
+    )
 
     # batches
     for b in (1, 64, 1024):
-        stacked = batch.stack([params_for(f"gaskets.stiffness={5e5 * (1 + 0.5 * i / b)}")
-                               for i in range(b)])  # fmt: skip
+        stacked = batch.stack(
+            [params_for(f"gaskets.stiffness={5e5 * (1 + 0.5 * i / b)}") for i in range(b)]
+        )
         chunk = min(b, 128)
         warm = jax.tree_util.tree_map(lambda x, n=chunk: x[:n], stacked)
         batch.evaluate(warm, chunk=chunk)
-        t = median_time(lambda s=stacked, c=chunk: batch.evaluate(s, chunk=c).status,
-                        1 if b == 1024 else rep)  # fmt: skip
+        t = median_time(
+            lambda s=stacked, c=chunk: batch.evaluate(s, chunk=c).status, 1 if b == 1024 else rep
+        )
         res[f"batch{b}_rollouts_per_s"] = b / t
         print(f"batch {b}: {b / t:.2f} rollouts/s")
     res["batch_peak_rss_mb"] = peak_rss_mb()
@@ -357,14 +410,34 @@ def table(r):
         ("sepjax forward, hard", r["forward_hard_s"], None, None),
         ("sepjax smooth, full physics", r["forward_full_physics_s"], None, None),
         ("sepjax hard, full physics", r["forward_full_physics_hard_s"], None, None),
-        ("sepjax forward, smooth, dt 0.25 ms", r["forward_dt2.5e-4_s"], r["forward_dt2.5e-4_error_q"], None),
+        (
+            "sepjax forward, smooth, dt 0.25 ms",
+            r["forward_dt2.5e-4_s"],
+            r["forward_dt2.5e-4_error_q"],
+            None,
+        ),
         ("sepjax J + gradient", r["gradient_s"], None, r["grad_compile_s"]),
         ("numba RK4 loop", r["numba_forward_s"], r["numba_error_q"], r["numba_compile_s"]),
         ("scipy RK45 (numba RHS)", r["scipy_forward_s"], r["scipy_error_q"], None),
-        ("scipy RK45 (Python RHS)", r["scipy_python_rhs_forward_s"], r["scipy_python_rhs_error_q"], None),
-        ("diffrax Tsit5 fixed 0.1 ms", r["diffrax_fixed_forward_s"], r["diffrax_fixed_error_q"], r["diffrax_fixed_compile_s"]),
-        ("diffrax Tsit5 adaptive", r["diffrax_adaptive_forward_s"], r["diffrax_adaptive_error_q"], r["diffrax_adaptive_compile_s"]),
-    ]  # fmt: skip
+        (
+            "scipy RK45 (Python RHS)",
+            r["scipy_python_rhs_forward_s"],
+            r["scipy_python_rhs_error_q"],
+            None,
+        ),
+        (
+            "diffrax Tsit5 fixed 0.1 ms",
+            r["diffrax_fixed_forward_s"],
+            r["diffrax_fixed_error_q"],
+            r["diffrax_fixed_compile_s"],
+        ),
+        (
+            "diffrax Tsit5 adaptive",
+            r["diffrax_adaptive_forward_s"],
+            r["diffrax_adaptive_error_q"],
+            r["diffrax_adaptive_compile_s"],
+        ),
+    ]
     print(
         f"\n{'method':30s} {'time s':>9s} {'× sepjax':>9s} {'max q error':>12s} {'compile s':>10s}"
     )

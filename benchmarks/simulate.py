@@ -42,8 +42,10 @@ def main():
             plain.append(timed(lambda p=params: simulate(p)))
             bar.append(timed(lambda p=params: simulate(p, progress=True)))
         mp, mb = statistics.median(plain), statistics.median(bar)
-        print(f"{mode:6s} compile {compile_s:.2f} s | rollout median {mp:.3f} s "
-              f"(min {min(plain):.3f}) | with progress {mb:.3f} s, ratio {mb / mp:.3f}")  # fmt: skip
+        print(
+            f"{mode:6s} compile {compile_s:.2f} s | rollout median {mp:.3f} s "
+            f"(min {min(plain):.3f}) | with progress {mb:.3f} s, ratio {mb / mp:.3f}"
+        )
 
 
 if __name__ == "__main__":

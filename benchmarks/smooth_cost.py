@@ -68,9 +68,13 @@ def main():
     for _ in range(a.rounds):
         for v in VARIANTS:
             code = CHILD.format(root=root, variant=v)
-            r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                               check=True, env={"JAX_ENABLE_COMPILATION_CACHE": "false",
-                                                "PATH": ""})  # fmt: skip
+            r = subprocess.run(
+                [sys.executable, "-c", code],
+                capture_output=True,
+                text=True,
+                check=True,
+                env={"JAX_ENABLE_COMPILATION_CACHE": "false", "PATH": ""},
+            )
             t, pitch, load = (float(x) for x in r.stdout.split())
             times[v].append(t)
             out[v] = (pitch, load)
@@ -78,8 +82,10 @@ def main():
     for v in VARIANTS:
         t = statistics.median(times[v])
         pitch, load = out[v]
-        print(f"{v:17s} {t:.4f} s  ({t / ref:.2f} × smooth)  pitch_sub {pitch:.5f} rad, "
-              f"peak load {load:.1f} N")  # fmt: skip
+        print(
+            f"{v:17s} {t:.4f} s  ({t / ref:.2f} × smooth)  pitch_sub {pitch:.5f} rad, "
+            f"peak load {load:.1f} N"
+        )
 
 
 if __name__ == "__main__":

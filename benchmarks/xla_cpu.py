@@ -126,18 +126,31 @@ def main():
     tmp = Path(os.environ.get("TMPDIR", "/tmp"))
     for i in range(a.rounds):
         for s in SETTINGS:
-            env = dict(os.environ, SEPJAX_BENCH_OUT=str(tmp / f"xla_cpu_{s}.npz"),
-                       JAX_ENABLE_COMPILATION_CACHE="false")  # fmt: skip
+            env = dict(
+                os.environ,
+                SEPJAX_BENCH_OUT=str(tmp / f"xla_cpu_{s}.npz"),
+                JAX_ENABLE_COMPILATION_CACHE="false",
+            )
             env.pop("XLA_FLAGS", None)
-            out = subprocess.run([sys.executable, __file__, "--child", s], env=env,
-                                 capture_output=True, text=True, check=True).stdout  # fmt: skip
+            out = subprocess.run(
+                [sys.executable, __file__, "--child", s],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout
             runs[s].append(json.loads(out.strip().splitlines()[-1]))
             print(f"round {i + 1} {s}: done", file=sys.stderr)
     import numpy as np
 
-    med = {s: {k: statistics.median(r[k] for r in runs[s]) for k in runs[s][0]
-               if isinstance(runs[s][0][k], (int, float)) and not isinstance(runs[s][0][k], bool)}
-           for s in SETTINGS}  # fmt: skip
+    med = {
+        s: {
+            k: statistics.median(r[k] for r in runs[s])
+            for k in runs[s][0]
+            if isinstance(runs[s][0][k], (int, float)) and not isinstance(runs[s][0][k], bool)
+        }
+        for s in SETTINGS
+    }
     for s in SETTINGS:
         med[s]["small_loops"] = runs[s][0]["small_loops"]
     a_, b_ = (np.load(tmp / f"xla_cpu_{s}.npz") for s in SETTINGS)
@@ -148,15 +161,29 @@ def main():
         print(f"{label:28s} {x:12.4g} {y:12.4g} {y / x:7.2f}  {unit}")
     for s in SETTINGS:
         m = med[s]
-        print(f"{s}: smooth forward {m['forward_smooth_s'] / m['numba_s']:.2f} × numba, hard "
-              f"{m['forward_hard_s'] / m['numba_s']:.2f} ×, gradient "
-              f"{m['gradient_s'] / m['forward_smooth_s']:.2f} × its forward; small loops "
-              f"{m['small_loops']}")  # fmt: skip
-    print("max |difference| / max |value| between the settings: "
-          + ", ".join(f"{k} {v:.1e}" for k, v in agree.items()))  # fmt: skip
+        print(
+            f"{s}: smooth forward {m['forward_smooth_s'] / m['numba_s']:.2f} × numba, hard "
+            f"{m['forward_hard_s'] / m['numba_s']:.2f} ×, gradient "
+            f"{m['gradient_s'] / m['forward_smooth_s']:.2f} × its forward; small loops "
+            f"{m['small_loops']}"
+        )
+    print(
+        "max |difference| / max |value| between the settings: "
+        + ", ".join(f"{k} {v:.1e}" for k, v in agree.items())
+    )
     if a.json:
-        a.json.write_text(json.dumps({"medians": med, "agreement": agree, "rounds": a.rounds,
-                                      "date": time.strftime("%Y-%m-%d")}, indent=2) + "\n")  # fmt: skip
+        a.json.write_text(
+            json.dumps(
+                {
+                    "medians": med,
+                    "agreement": agree,
+                    "rounds": a.rounds,
+                    "date": time.strftime("%Y-%m-%d"),
+                },
+                indent=2,
+            )
+            + "\n"
+        )
 
 
 if __name__ == "__main__":

@@ -45,8 +45,10 @@ def main(argv=None):
     prob = cal.Problem(Config.load(None, []), spec, search=True, contact="hard")
     us = qmc.Sobol(len(spec.free), scramble=True, seed=args.seed).random(args.points)
     block = 16
-    rows = [np.asarray(prob.batch_values(jax.numpy.asarray(us[i : i + block])))
-            for i in range(0, len(us), block)]  # fmt: skip
+    rows = [
+        np.asarray(prob.batch_values(jax.numpy.asarray(us[i : i + block])))
+        for i in range(0, len(us), block)
+    ]
     values = np.concatenate(rows)[:, case]  # (points, METRICS)
     col = {k: j for j, k in enumerate(cal.METRICS)}
     left = [values[:, col[f"table3.left.{r}_mm"]] for r in ("bottom", "middle", "top")]
@@ -59,8 +61,10 @@ def main(argv=None):
     print(f"  right pattern (middle the largest):             {right_ok.sum()}")
     print(f"  both:                                           {(left_ok & right_ok).sum()}")
     if right_ok.any():
-        print(f"  lowest left-bottom mean among the right-pattern points: "
-              f"{left[0][right_ok].min():.3f} mm")  # fmt: skip
+        print(
+            f"  lowest left-bottom mean among the right-pattern points: "
+            f"{left[0][right_ok].min():.3f} mm"
+        )
     print("  mean unit coordinate (0 = low bound, 1 = high bound):")
     print(f"    {'key':24s} {'left pattern':>13s} {'right pattern':>14s}")
     for j, f in enumerate(spec.free):

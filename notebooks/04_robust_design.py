@@ -43,7 +43,7 @@ from sepjax.config import Config
 cfg = Config.load(None, SHORT)
 sens = sensitivity.run(cfg)
 print(f"{len(sens['parameters'])} keys, {len(sens['metrics'])} metrics, "
-      f"{sens['seconds']:.1f} s (compile included)")  # fmt: skip
+      f"{sens['seconds']:.1f} s (compile included)")
 
 fig, axes = plt.subplots(1, 2, figsize=(11, 4))
 for ax, m in zip(axes, ["pitch_sub_deg", "peak_load_N"]):
@@ -71,16 +71,16 @@ work = Path(tempfile.mkdtemp())
     '[uncertainty]\nseed = 0\nsamples = 8\n"uuv.speed" = "uniform:0.5:2.0"\n'
 )
 sizes = (["--steps", "2", "--robust-steps", "2", "--screen", "0", "--fresh-samples", "16"]
-         if SMALL else [])  # fmt: skip
+         if SMALL else [])
 args = [str(work / "case.toml"), *sum((["--set", s] for s in SHORT), []), "--weight", "0.5",
-        "--robust", "cvar:0.9", "--out", str(work / "run"), *sizes]  # fmt: skip
+        "--robust", "cvar:0.9", "--out", str(work / "run"), *sizes]
 assert main(args) == 0
 r = json.loads((work / "run" / "result.json").read_text())
 ev = r["evaluation"]
 for who in ("robust_design", "nominal_optimum"):
     j = ev[who]["objective"]
     print(f"{who}: hard-mode J on {ev['samples']} fresh conditions: mean {j['mean']:.4f}, "
-          f"p90 {j['p90']:.4f}, max {j['max']:.4f}")  # fmt: skip
+          f"p90 {j['p90']:.4f}, max {j['max']:.4f}")
 print(f"p90 margin of the robust design: {ev['p90_J_margin']:.4f}")
 
 # %% [markdown]
@@ -97,7 +97,7 @@ block = r["robust"]["samples"]  # the blocks the run compiled
 speeds = np.linspace(0.5, 2.0, block * (1 if SMALL else 3))
 grid = robust.given(Config.load(work / "case.toml", SHORT), base, {"uuv.speed": speeds}, block)
 pair = np.array([[d["stiffness"], d["count"], d["spacing"]]
-                 for d in (r["design"], r["nominal_optimum"]["design"])], float)  # fmt: skip
+                 for d in (r["design"], r["nominal_optimum"]["design"])], float)
 t = robust.full_run_block(setup, pair, grid, block)
 
 fig, axes = plt.subplots(1, 2, figsize=(11, 4))

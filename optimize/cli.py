@@ -58,11 +58,20 @@ PAPER_STIFFNESS = (2.5e5, 5e5, 1e6)  # §4.2, n = 20
 
 
 def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m optimize", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    ap = argparse.ArgumentParser(
+        prog="python -m optimize",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("config", nargs="?", help="TOML config file (default: the paper case)")
-    ap.add_argument("--set", dest="overrides", action="append", default=[],
-                    metavar="SECTION.KEY=VALUE", help="override one config key (repeatable)")  # fmt: skip
+    ap.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one config key (repeatable)",
+    )
     ap.add_argument("--weight", type=float, help="w in [0, 1]: 1 weighs pitch only, 0 load only")
     ap.add_argument("--steps", type=int, help=f"Adam steps (default {loop.STEPS})")
     ap.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
@@ -72,40 +81,90 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--design", help="with --evaluate: stiffness=..,count=..,spacing=..")
     ap.add_argument("--json", action="store_true", help="with --evaluate: print JSON")
     ap.add_argument("--pareto", type=int, metavar="K", help="K weights in [0, 1], vmapped")
-    ap.add_argument("--lr", type=float, default=0.1,
-                    help="Adam step size on the unconstrained design (default 0.1)")  # fmt: skip
-    ap.add_argument("--count-width", type=float, default=0.25,
-                    help="with --evaluate: τ_n of the relaxed count, for ∂J/∂n "
-                    "(MODEL.md §8, default 0.25)")  # fmt: skip
-    ap.add_argument("--temperature", type=float, default=ob.DEFAULT_TEMPERATURE,
-                    help="smooth-max temperature as a fraction of the baseline maxima (default 0.01)")  # fmt: skip
-    ap.add_argument("--screen", type=int, default=loop.SCREEN, metavar="N",
-                    help="hard-mode designs screened over the bounds before the gradient "
-                    f"steps, each weight starting from its best (0: start from the config's "
-                    f"design; default {loop.SCREEN})")  # fmt: skip
-    ap.add_argument("--checkpoint-every", type=int, default=5, metavar="N",
-                    help="write a checkpoint every N steps (default 5)")  # fmt: skip
+    ap.add_argument(
+        "--lr",
+        type=float,
+        default=0.1,
+        help="Adam step size on the unconstrained design (default 0.1)",
+    )
+    ap.add_argument(
+        "--count-width",
+        type=float,
+        default=0.25,
+        help="with --evaluate: τ_n of the relaxed count, for ∂J/∂n (MODEL.md §8, default 0.25)",
+    )
+    ap.add_argument(
+        "--temperature",
+        type=float,
+        default=ob.DEFAULT_TEMPERATURE,
+        help="smooth-max temperature as a fraction of the baseline maxima (default 0.01)",
+    )
+    ap.add_argument(
+        "--screen",
+        type=int,
+        default=loop.SCREEN,
+        metavar="N",
+        help="hard-mode designs screened over the bounds before the gradient "
+        f"steps, each weight starting from its best (0: start from the config's "
+        f"design; default {loop.SCREEN})",
+    )
+    ap.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=5,
+        metavar="N",
+        help="write a checkpoint every N steps (default 5)",
+    )
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    ap.add_argument("--layout", choices=("uniform", "graded"), default="uniform",
-                    help="uniform: one k_e, n and spacing (default); graded: a stiffness per "
-                    "gasket and per wall, and the positions, under CONFIG's [design] table")  # fmt: skip
-    ap.add_argument("--vibration-weight", type=float, default=0.0, metavar="V",
-                    help="with --layout graded: adds V times the vibration load over the "
-                    "baseline's to J (MODEL.md §9; default 0)")  # fmt: skip
-    ap.add_argument("--robust", metavar="MEASURE",
-                    help="minimise the mean or cvar:a (e.g. cvar:0.9) of J over the conditions "
-                    "of the config's [uncertainty] table (MODEL.md §13)")  # fmt: skip
-    ap.add_argument("--samples", type=int, metavar="M",
-                    help="with --robust: conditions per step (default: [uncertainty] samples, "
-                    f"else {un.SETTINGS['samples']})")  # fmt: skip
-    ap.add_argument("--robust-steps", type=int, metavar="N",
-                    help=f"with --robust: Adam steps on the robust objective (default {robust.STEPS})")  # fmt: skip
-    ap.add_argument("--nominal", type=Path, metavar="DIR",
-                    help="with --robust: take the nominal optimum from DIR/result.json of an "
-                    "earlier run at the same weight instead of searching for it")  # fmt: skip
-    ap.add_argument("--fresh-samples", type=int, default=robust.FRESH_SAMPLES, metavar="M",
-                    help="with --robust: conditions of the final hard-mode evaluation "
-                    f"(default {robust.FRESH_SAMPLES})")  # fmt: skip
+    ap.add_argument(
+        "--layout",
+        choices=("uniform", "graded"),
+        default="uniform",
+        help="uniform: one k_e, n and spacing (default); graded: a stiffness per "
+        "gasket and per wall, and the positions, under CONFIG's [design] table",
+    )
+    ap.add_argument(
+        "--vibration-weight",
+        type=float,
+        default=0.0,
+        metavar="V",
+        help="with --layout graded: adds V times the vibration load over the "
+        "baseline's to J (MODEL.md §9; default 0)",
+    )
+    ap.add_argument(
+        "--robust",
+        metavar="MEASURE",
+        help="minimise the mean or cvar:a (e.g. cvar:0.9) of J over the conditions "
+        "of the config's [uncertainty] table (MODEL.md §13)",
+    )
+    ap.add_argument(
+        "--samples",
+        type=int,
+        metavar="M",
+        help="with --robust: conditions per step (default: [uncertainty] samples, "
+        f"else {un.SETTINGS['samples']})",
+    )
+    ap.add_argument(
+        "--robust-steps",
+        type=int,
+        metavar="N",
+        help=f"with --robust: Adam steps on the robust objective (default {robust.STEPS})",
+    )
+    ap.add_argument(
+        "--nominal",
+        type=Path,
+        metavar="DIR",
+        help="with --robust: take the nominal optimum from DIR/result.json of an "
+        "earlier run at the same weight instead of searching for it",
+    )
+    ap.add_argument(
+        "--fresh-samples",
+        type=int,
+        default=robust.FRESH_SAMPLES,
+        metavar="M",
+        help="with --robust: conditions of the final hard-mode evaluation "
+        f"(default {robust.FRESH_SAMPLES})",
+    )
     distributed_args(ap, "the run")
     return ap
 
@@ -147,8 +206,11 @@ def _check_args(a):
         _bad("--pareto", a.pareto, "an integer >= 2")
     if a.robust is not None:
         robust.parse_measure(a.robust)
-        for flag, given in (("--pareto", a.pareto is not None), ("--evaluate", a.evaluate),
-                            ("--resume", a.resume is not None)):  # fmt: skip
+        for flag, given in (
+            ("--pareto", a.pareto is not None),
+            ("--evaluate", a.evaluate),
+            ("--resume", a.resume is not None),
+        ):
             if given:
                 raise ConfigError(f"--robust: cannot be combined with {flag}")
     elif a.samples is not None or a.robust_steps is not None or a.nominal is not None:
@@ -196,15 +258,21 @@ def _evaluate(a) -> int:
     obj = ob.baseline(base, a.weight, temperature=a.temperature)
     t, g = ob.value_and_grad_jit(d, smooth, obj)
     out = {
-        "objective": float(t.objective), "pitch_term": float(t.pitch_term),
-        "load_term": float(t.load_term), "penalty": float(t.penalty),
-        "gradient": g.as_dict(), "design": d.as_dict(), "weight": a.weight,
-    }  # fmt: skip
+        "objective": float(t.objective),
+        "pitch_term": float(t.pitch_term),
+        "load_term": float(t.load_term),
+        "penalty": float(t.penalty),
+        "gradient": g.as_dict(),
+        "design": d.as_dict(),
+        "weight": a.weight,
+    }
     if a.json:
         print(json.dumps(out))
     else:
-        print(f"J = {out['objective']:.6g}  (pitch term {out['pitch_term']:.6g}, "
-              f"load term {out['load_term']:.6g}, penalty {out['penalty']:.3g})")  # fmt: skip
+        print(
+            f"J = {out['objective']:.6g}  (pitch term {out['pitch_term']:.6g}, "
+            f"load term {out['load_term']:.6g}, penalty {out['penalty']:.3g})"
+        )
         units = {"stiffness": "1/(N/m)", "count": "per gasket", "spacing": "1/m"}
         for k, v in out["gradient"].items():
             print(f"  dJ/d{k:<9s} = {v: .6g} {units[k]}")
@@ -212,11 +280,17 @@ def _evaluate(a) -> int:
 
 
 def _settings(a, weights, refs, steps) -> dict:
-    return {"weights": [float(w) for w in weights], "pareto": a.pareto is not None,
-            "screen": a.screen,
-            "steps": steps, "lr": a.lr,
-            "temperature": a.temperature, "checkpoint_every": a.checkpoint_every,
-            "refs": [float(r) for r in refs], "optimizer": "adam (optax.scale_by_adam), cosine-decayed step size"}  # fmt: skip
+    return {
+        "weights": [float(w) for w in weights],
+        "pareto": a.pareto is not None,
+        "screen": a.screen,
+        "steps": steps,
+        "lr": a.lr,
+        "temperature": a.temperature,
+        "checkpoint_every": a.checkpoint_every,
+        "refs": [float(r) for r in refs],
+        "optimizer": "adam (optax.scale_by_adam), cosine-decayed step size",
+    }
 
 
 def _start(a, write: bool):
@@ -256,9 +330,12 @@ def _start(a, write: bool):
     if a.screen > 0:
         t0 = time.perf_counter()
         start, j = loop.screen(setup, a.screen)
-        _say(write, f"optimize: screened {len(loop.screen_designs(setup.bounds, a.screen)) + 1} "
-             f"hard-mode designs in {time.perf_counter() - t0:.1f} s; best hard-mode J "
-             + ", ".join(f"{v:.4g}" for v in j))  # fmt: skip
+        _say(
+            write,
+            f"optimize: screened {len(loop.screen_designs(setup.bounds, a.screen)) + 1} "
+            f"hard-mode designs in {time.perf_counter() - t0:.1f} s; best hard-mode J "
+            + ", ".join(f"{v:.4g}" for v in j),
+        )
     return out, s, setup, loop.initial_state(setup, start)
 
 
@@ -277,15 +354,19 @@ def _optimize(a, write: bool = True) -> int:
         while state.step < total:
             state = loop.advance(state, setup, s["lr"], s["steps"])
             if bar is None:  # the first step compiled: the bar's clock starts after it
-                bar = tqdm(total=total, initial=state.step, unit="step", desc="optimize",
-                           disable=not write)  # fmt: skip
+                bar = tqdm(
+                    total=total, initial=state.step, unit="step", desc="optimize", disable=not write
+                )
             else:
                 bar.update(1)
             # smooth J, and its smooth maxima in physical units, for every weight
             labels = [""] if k == 1 else [f"w={w:g} " for w in s["weights"]]
-            bar.set_postfix_str(" | ".join(
-                f"{labels[i]}J={r[2]:.4f} pitch={r[3] * p0[i]:.3f}° load={r[4] * f0[i]:.2f} kN"
-                for i, r in enumerate(state.history[-k:])))  # fmt: skip
+            bar.set_postfix_str(
+                " | ".join(
+                    f"{labels[i]}J={r[2]:.4f} pitch={r[3] * p0[i]:.3f}° load={r[4] * f0[i]:.2f} kN"
+                    for i, r in enumerate(state.history[-k:])
+                )
+            )
             if write and state.step % s["checkpoint_every"] == 0:
                 store.save_checkpoint(out, state, pareto_weights=pw)
     except KeyboardInterrupt:
@@ -315,8 +396,11 @@ def _conclude(s, setup, state, interrupted):
     winners = loop.verify(setup, designs)
     moved = np.abs(np.asarray(winners.objective) - np.asarray(searched.objective))
     if np.any(moved > 1e-9):  # stage 2 is the same run: J should not move
-        print(f"optimize: warning: the full run moves J by up to {moved.max():.3g} from the "
-              "shortened search's value", file=sys.stderr)  # fmt: skip
+        print(
+            f"optimize: warning: the full run moves J by up to {moved.max():.3g} from the "
+            "shortened search's value",
+            file=sys.stderr,
+        )
     best_smooth = loop.designs_of(state.best_z, state.count, setup.bounds)
     keys = setup.obj_hard.limit_keys
     results = []
@@ -328,20 +412,26 @@ def _conclude(s, setup, state, interrupted):
         values = np.asarray(setup.obj_hard.limit_values)[i] if keys else ()
         limits = dict(zip(keys, (float(v) for v in values)))
         g = np.asarray(violations(m, keys, values))
-        results.append({
-            "weight": float(w),
-            "objective": float(winners.objective[i]),
-            "pitch_term": float(winners.pitch_term[i]),
-            "load_term": float(winners.load_term[i]),
-            "penalty": float(winners.penalty[i]),
-            "design": {"stiffness": k, "count": int(round(n)), "spacing": sp},
-            "smooth": {"objective": float(state.best_objective[i]),
-                       "design": dz.Design(*best_smooth[i]).as_dict()},
-            "metrics": summary,
-            "constraints": rows(summary, g, limits),
-            "feasible": feasible(g, mx.status(m)),
-            "steps": state.step, "interrupted": interrupted, "contact": "hard",
-        })  # fmt: skip
+        results.append(
+            {
+                "weight": float(w),
+                "objective": float(winners.objective[i]),
+                "pitch_term": float(winners.pitch_term[i]),
+                "load_term": float(winners.load_term[i]),
+                "penalty": float(winners.penalty[i]),
+                "design": {"stiffness": k, "count": int(round(n)), "spacing": sp},
+                "smooth": {
+                    "objective": float(state.best_objective[i]),
+                    "design": dz.Design(*best_smooth[i]).as_dict(),
+                },
+                "metrics": summary,
+                "constraints": rows(summary, g, limits),
+                "feasible": feasible(g, mx.status(m)),
+                "steps": state.step,
+                "interrupted": interrupted,
+                "contact": "hard",
+            }
+        )
     return results, tried
 
 
@@ -362,12 +452,15 @@ def _finish(out, s, setup, state, interrupted, *, plots=True, write=True):
         store.write_toml(out / "best.toml", as_run(params))
         own = loop.verify(setup, loop.own_design(setup))  # the program of the final designs
         base = design_table.column(float(own.objective[0]), _metrics_row(own, 0, setup.hard))
-        r = r | {"table": {"baseline": base,
-                           "design": design_table.column(r["objective"], r["metrics"])}}  # fmt: skip
+        r = r | {
+            "table": {"baseline": base, "design": design_table.column(r["objective"], r["metrics"])}
+        }
         write_json(out / "result.json", r)
-        print(f"best integer design: k_e = {d['stiffness']:.6g} N/m, n = {d['count']}, "
-              f"Δl = {d['spacing']:.6g} m; hard-mode J = {r['objective']:.5g} "
-              f"(the config's own design scores 1)")  # fmt: skip
+        print(
+            f"best integer design: k_e = {d['stiffness']:.6g} N/m, n = {d['count']}, "
+            f"Δl = {d['spacing']:.6g} m; hard-mode J = {r['objective']:.5g} "
+            f"(the config's own design scores 1)"
+        )
         print("\n".join(design_table.lines([("baseline", base), ("design", r["table"]["design"])])))
     else:
         _write_pareto(out, results, cases)
@@ -375,14 +468,20 @@ def _finish(out, s, setup, state, interrupted, *, plots=True, write=True):
         for line in design_table.constraint_lines(r["constraints"]):
             print(line if not s["pareto"] else f"  weight {r['weight']:g}:{line}")
         if not r["metrics"]["valid"]:
-            print(f"optimize: warning: weight {r['weight']:g}: no candidate design separates "
-                  f"cleanly; the one kept has status {r['metrics']['status']}",
-                  file=sys.stderr)  # fmt: skip
+            print(
+                f"optimize: warning: weight {r['weight']:g}: no candidate design separates "
+                f"cleanly; the one kept has status {r['metrics']['status']}",
+                file=sys.stderr,
+            )
     if plots:
         from optimize import plots as pl
 
-        pl.history_plots(out, state.history, hard=_hard_marks(state, tried[0], results[0]),
-                         final=results[0]["design"])  # fmt: skip
+        pl.history_plots(
+            out,
+            state.history,
+            hard=_hard_marks(state, tried[0], results[0]),
+            final=results[0]["design"],
+        )
     print(f"wrote {out}/")
     broken = [r["weight"] for r in results if r["metrics"]["valid"] and not r["feasible"]]
     if broken:
@@ -403,9 +502,12 @@ def _hard_marks(state, tried, result) -> list:
     if not rows:
         return [(0, result["objective"], "final design")]
     best = min((r for r in rows if np.isfinite(r[2])), key=lambda r: r[2], default=rows[-1])
-    return [(rows[0][1], tried[2], "start"), (best[1], tried[0], "Adam's best"),
-            (rows[-1][1], tried[1], "Adam's last"),
-            (rows[-1][1], result["objective"], "final (after the polish, full run)")]  # fmt: skip
+    return [
+        (rows[0][1], tried[2], "start"),
+        (best[1], tried[0], "Adam's best"),
+        (rows[-1][1], tried[1], "Adam's last"),
+        (rows[-1][1], result["objective"], "final (after the polish, full run)"),
+    ]
 
 
 def _keep_better_on_disk(out, results):
@@ -425,9 +527,11 @@ def _keep_better_on_disk(out, results):
             and o.get("feasible", True)
             and o["objective"] < r["objective"]
         ):
-            print(f"optimize: weight {r['weight']:g}: keeping the design already in {path} "
-                  f"(hard-mode J {o['objective']:.5g} against {r['objective']:.5g} now)",
-                  file=sys.stderr)  # fmt: skip
+            print(
+                f"optimize: weight {r['weight']:g}: keeping the design already in {path} "
+                f"(hard-mode J {o['objective']:.5g} against {r['objective']:.5g} now)",
+                file=sys.stderr,
+            )
             r = o
         kept.append(r)
     return kept
@@ -436,14 +540,38 @@ def _keep_better_on_disk(out, results):
 def _write_pareto(out, results, cases):
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    cols = ["weight", "objective", "pitch_term", "load_term", "stiffness", "count", "spacing",
-            "pitch_sub_deg", "peak_load_N", "status"]  # fmt: skip
+    cols = [
+        "weight",
+        "objective",
+        "pitch_term",
+        "load_term",
+        "stiffness",
+        "count",
+        "spacing",
+        "pitch_sub_deg",
+        "peak_load_N",
+        "status",
+    ]
     w.writerow(cols)
     for r in results:
         d, m = r["design"], r["metrics"]
-        w.writerow([repr(v) for v in (r["weight"], r["objective"], r["pitch_term"], r["load_term"],
-                    d["stiffness"], d["count"], d["spacing"], m["pitch_sub_deg"], m["peak_load_N"])]
-                   + [m["status"]])  # fmt: skip
+        w.writerow(
+            [
+                repr(v)
+                for v in (
+                    r["weight"],
+                    r["objective"],
+                    r["pitch_term"],
+                    r["load_term"],
+                    d["stiffness"],
+                    d["count"],
+                    d["spacing"],
+                    m["pitch_sub_deg"],
+                    m["peak_load_N"],
+                )
+            ]
+            + [m["status"]]
+        )
     write_text(out / "pareto.csv", buf.getvalue())
     write_json(out / "result.json", {"front": results})
     if cases is not None:
@@ -457,8 +585,11 @@ def paper_cases(setup) -> list[dict]:
     run length (their stage-2 pitch and load, all the front plots, end before it)."""
     base = setup.search
     n = 20.0
-    sp = float(derive(base.replace(gaskets=base.gaskets.replace(count=n)), ["gaskets.spacing"],
-                      concrete=True)["gaskets"].spacing)  # fmt: skip
+    sp = float(
+        derive(
+            base.replace(gaskets=base.gaskets.replace(count=n)), ["gaskets.spacing"], concrete=True
+        )["gaskets"].spacing
+    )
     # In the (weights, N_CANDIDATES) block the finish compiled: no new program.
     rows_k = len(jax.tree_util.tree_leaves(setup.obj_hard)[0])
     paper = np.resize(np.array(PAPER_STIFFNESS, float), loop.N_CANDIDATES)
@@ -467,8 +598,13 @@ def paper_cases(setup) -> list[dict]:
     rows = []
     for j, ke in enumerate(PAPER_STIFFNESS):
         m = mx.Metrics(*(np.asarray(v)[0, j] for v in t.metrics))
-        rows.append({"label": f"paper n=20, k_e={ke:.3g}", "pitch_sub_deg": float(np.degrees(m.pitch_sub)),
-                     "peak_load_N": float(m.peak_load)})  # fmt: skip
+        rows.append(
+            {
+                "label": f"paper n=20, k_e={ke:.3g}",
+                "pitch_sub_deg": float(np.degrees(m.pitch_sub)),
+                "peak_load_N": float(m.peak_load),
+            }
+        )
     return rows
 
 
@@ -478,8 +614,10 @@ def _robust(a, write: bool = True) -> int:
     cfg = Config.load(a.config, a.overrides)
     unc = un.of_config(cfg)
     if unc is None or not unc.distributions:
-        raise ConfigError("--robust: the config has no [uncertainty] table naming a key "
-                          '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)')  # fmt: skip
+        raise ConfigError(
+            "--robust: the config has no [uncertainty] table naming a key "
+            '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)'
+        )
     if cfg.values.get("design"):
         raise ConfigError(
             "--robust: does not honour a [design] table yet; run without "
@@ -488,8 +626,9 @@ def _robust(a, write: bool = True) -> int:
     base, _ = prepare(cfg)
     m = a.samples or unc.samples
     c = robust.conditions(cfg, unc, base, m, unc.seed)
-    fresh = robust.conditions(cfg, unc, base, a.fresh_samples,
-                              unc.seed + robust.FRESH_SEED_OFFSET, block=m)  # fmt: skip
+    fresh = robust.conditions(
+        cfg, unc, base, a.fresh_samples, unc.seed + robust.FRESH_SEED_OFFSET, block=m
+    )
     known = _read_nominal(a.nominal, a.weight) if a.nominal is not None else None
     out = out_dir(a.out, a.force) if write else a.out
     steps, rsteps = a.steps or loop.STEPS, a.robust_steps or robust.STEPS
@@ -498,8 +637,9 @@ def _robust(a, write: bool = True) -> int:
         try:  # a design past this config's slots would lose its gaskets silently under jit
             dz.check_inside(dz.Design(**known["design"]), setup.bounds)
         except ValueError as e:
-            raise ConfigError(f"--nominal {a.nominal}: its design is outside this run's "
-                              f"bounds ({e})") from None  # fmt: skip
+            raise ConfigError(
+                f"--nominal {a.nominal}: its design is outside this run's bounds ({e})"
+            ) from None
     s = _settings(a, [a.weight], refs, steps) | {
         "robust": str(measure),
         "samples": m,
@@ -524,10 +664,13 @@ def _robust(a, write: bool = True) -> int:
         nominal = _conclude(s, setup, state, False)[0][0]
     nd = nominal["design"]
     nd = np.array([nd["stiffness"], float(nd["count"]), nd["spacing"]])
-    _say(write, f"optimize: nominal optimum k_e = {nd[0]:.6g} N/m, n = {int(nd[1])}, "
-         f"Δl = {nd[2]:.6g} m, hard-mode J = {nominal['objective']:.5g} "
-         f"({time.perf_counter() - t0:.0f} s); now {rsteps} steps on the {measure} of J over "
-         f"{m} conditions")  # fmt: skip
+    _say(
+        write,
+        f"optimize: nominal optimum k_e = {nd[0]:.6g} N/m, n = {int(nd[1])}, "
+        f"Δl = {nd[2]:.6g} m, hard-mode J = {nominal['objective']:.5g} "
+        f"({time.perf_counter() - t0:.0f} s); now {rsteps} steps on the {measure} of J over "
+        f"{m} conditions",
+    )
 
     def progress(i, v):
         _say(write, f"optimize: robust step {i}/{rsteps}: smooth {measure} of J = {v:.5g}")
@@ -548,20 +691,39 @@ def _robust(a, write: bool = True) -> int:
         "design": {"stiffness": k, "count": int(round(n)), "spacing": sp},
         "nominal_J": float(winner.objective[0]),
         "metrics": _metrics_row(winner, 0, params),
-        "robust": {"measure": str(measure), "samples": m, "seed": unc.seed,
-                   "keys": list(unc.keys), "contact": "hard",
-                   "status": mx.STATUS[r["status"]], "steps": len(r["history"]),
-                   "interrupted": r["interrupted"], "search_steps": r["search_steps"],
-                   "candidates": [{"label": lab, "design": dz.Design(*d).as_dict(), "objective": float(v)}
-                                  for lab, d, v in zip(labels, r["candidates"], r["candidate_objectives"])]},
-        "nominal_optimum": {"design": nominal["design"], "objective": nominal["objective"],
-                            "robust_objective": float(r["candidate_objectives"][0]),
-                            "metrics": nominal["metrics"]},
-        "evaluation": {"samples": fresh.size, "seed": unc.seed + robust.FRESH_SEED_OFFSET,
-                       "contact": "hard", "run": "full", "measure": str(measure),
-                       "robust_design": ev[0], "nominal_optimum": ev[1],
-                       "p90_J_margin": _margin(ev, "p90"), "mean_J_margin": _margin(ev, "mean")},
-    }  # fmt: skip
+        "robust": {
+            "measure": str(measure),
+            "samples": m,
+            "seed": unc.seed,
+            "keys": list(unc.keys),
+            "contact": "hard",
+            "status": mx.STATUS[r["status"]],
+            "steps": len(r["history"]),
+            "interrupted": r["interrupted"],
+            "search_steps": r["search_steps"],
+            "candidates": [
+                {"label": lab, "design": dz.Design(*d).as_dict(), "objective": float(v)}
+                for lab, d, v in zip(labels, r["candidates"], r["candidate_objectives"])
+            ],
+        },
+        "nominal_optimum": {
+            "design": nominal["design"],
+            "objective": nominal["objective"],
+            "robust_objective": float(r["candidate_objectives"][0]),
+            "metrics": nominal["metrics"],
+        },
+        "evaluation": {
+            "samples": fresh.size,
+            "seed": unc.seed + robust.FRESH_SEED_OFFSET,
+            "contact": "hard",
+            "run": "full",
+            "measure": str(measure),
+            "robust_design": ev[0],
+            "nominal_optimum": ev[1],
+            "p90_J_margin": _margin(ev, "p90"),
+            "mean_J_margin": _margin(ev, "mean"),
+        },
+    }
     own = with_slots(params, exact_slots(n))  # the design's own gaskets, not the padding
     store.write_toml(out / "best.toml", as_run(own) | {"uncertainty": cfg.values["uncertainty"]})
     write_json(out / "result.json", result)
@@ -571,11 +733,15 @@ def _robust(a, write: bool = True) -> int:
     w.writerows([[repr(float(v)) for v in row] for row in r["history"]])
     write_text(out / "robust_history.csv", buf.getvalue())
     e0, e1 = ev
-    print(f"robust design: k_e = {k:.6g} N/m, n = {int(round(n))}, Δl = {sp:.6g} m; {measure} of "
-          f"hard-mode J = {r['objective']:.5g} (nominal optimum {r['candidate_objectives'][0]:.5g})")  # fmt: skip
-    print(f"fresh sample of {fresh.size}: p90 J {e0['objective']['p90']:.5g} against the nominal "
-          f"optimum's {e1['objective']['p90']:.5g}; mean {e0['objective']['mean']:.5g} against "
-          f"{e1['objective']['mean']:.5g}")  # fmt: skip
+    print(
+        f"robust design: k_e = {k:.6g} N/m, n = {int(round(n))}, Δl = {sp:.6g} m; {measure} of "
+        f"hard-mode J = {r['objective']:.5g} (nominal optimum {r['candidate_objectives'][0]:.5g})"
+    )
+    print(
+        f"fresh sample of {fresh.size}: p90 J {e0['objective']['p90']:.5g} against the nominal "
+        f"optimum's {e1['objective']['p90']:.5g}; mean {e0['objective']['mean']:.5g} against "
+        f"{e1['objective']['mean']:.5g}"
+    )
     print(f"wrote {out}/")
     return 0
 
@@ -626,8 +792,15 @@ def _graded(a) -> int:
     out.mkdir(parents=True, exist_ok=True)
     store.write_toml(out / "config.toml", as_run(base))
     t0 = time.perf_counter()
-    r = graded.run(base, table, a.weight, vibration_weight=a.vibration_weight,
-                   steps=a.steps or graded.STEPS, temperature=a.temperature, progress=True)  # fmt: skip
+    r = graded.run(
+        base,
+        table,
+        a.weight,
+        vibration_weight=a.vibration_weight,
+        steps=a.steps or graded.STEPS,
+        temperature=a.temperature,
+        progress=True,
+    )
     graded.write(out, r, plots=not a.no_plots)
     print(graded.report(r))
     for line in r.at_bounds:
@@ -644,8 +817,11 @@ def _graded(a) -> int:
         )
         return EXIT_FAILED
     if r.graded is None:
-        print("optimize: error: no layout met every [design] constraint in hard contact "
-              "(result.json lists the best uniform layout's values against them)", file=sys.stderr)  # fmt: skip
+        print(
+            "optimize: error: no layout met every [design] constraint in hard contact "
+            "(result.json lists the best uniform layout's values against them)",
+            file=sys.stderr,
+        )
         return EXIT_FAILED
     return 0
 
@@ -658,10 +834,13 @@ def main(argv=None) -> int:
         if a.evaluate:
             if a.weight is None:
                 raise ConfigError("--weight: required with --evaluate (a number in [0, 1])")
-            if a.distributed or any(v is not None for v in (a.coordinator, a.num_processes,
-                                                             a.process_id)):  # fmt: skip
-                raise ConfigError("--evaluate: runs in one process (no --coordinator, "
-                                  "--num-processes, --process-id, --distributed)")  # fmt: skip
+            if a.distributed or any(
+                v is not None for v in (a.coordinator, a.num_processes, a.process_id)
+            ):
+                raise ConfigError(
+                    "--evaluate: runs in one process (no --coordinator, "
+                    "--num-processes, --process-id, --distributed)"
+                )
             return _evaluate(a)
         if a.resume is None and a.out is not None:
             check_out(a.out, a.force)  # in every process, before any joins the others

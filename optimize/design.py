@@ -71,14 +71,25 @@ class Bounds:
     def __post_init__(self):
         if isinstance(self.stiffness_min, jax.core.Tracer):
             return
-        check("stiffness bounds", (self.stiffness_min, self.stiffness_max),
-              0 < self.stiffness_min < self.stiffness_max, "0 < min < max [N/m]")  # fmt: skip
-        check("count bounds", (self.count_min, self.count_max),
-              2 <= self.count_min <= self.count_max, "2 <= min <= max")  # fmt: skip
-        check("spacing_min", self.spacing_min,
-              0 < self.spacing_min <= self.spacing_max(self.count_max),
-              f"in (0, {self.spacing_max(self.count_max):.4g}] m, the spacing that puts "
-              f"gasket {self.count_max:g} at the tube exit")  # fmt: skip
+        check(
+            "stiffness bounds",
+            (self.stiffness_min, self.stiffness_max),
+            0 < self.stiffness_min < self.stiffness_max,
+            "0 < min < max [N/m]",
+        )
+        check(
+            "count bounds",
+            (self.count_min, self.count_max),
+            2 <= self.count_min <= self.count_max,
+            "2 <= min <= max",
+        )
+        check(
+            "spacing_min",
+            self.spacing_min,
+            0 < self.spacing_min <= self.spacing_max(self.count_max),
+            f"in (0, {self.spacing_max(self.count_max):.4g}] m, the spacing that puts "
+            f"gasket {self.count_max:g} at the tube exit",
+        )
 
     @classmethod
     def for_params(cls, params, **kw) -> Bounds:
@@ -89,8 +100,13 @@ class Bounds:
         # The largest count whose minimum spacing still fits in the tube.
         fit = 1 + np.floor((length - float(g.first)) / spacing_min + 1e-9)
         count_max = kw.pop("count_max", float(min(slots(params), fit)))
-        return cls(first=float(g.first), tube_length=length, count_max=count_max,
-                   spacing_min=spacing_min, **kw)  # fmt: skip
+        return cls(
+            first=float(g.first),
+            tube_length=length,
+            count_max=count_max,
+            spacing_min=spacing_min,
+            **kw,
+        )
 
     def spacing_max(self, count):
         """Δl that puts the n-th gasket at the tube exit [m]."""
@@ -133,9 +149,17 @@ def apply(params, d: Design):
 def check_inside(d: Design, b: Bounds) -> None:
     """One-line ValueError when a concrete design leaves the bounds."""
     k, n, dl = (float(np.asarray(v)) for v in (d.stiffness, d.count, d.spacing))
-    check("stiffness", k, b.stiffness_min <= k <= b.stiffness_max,
-          f"in [{b.stiffness_min:g}, {b.stiffness_max:g}] N/m")  # fmt: skip
+    check(
+        "stiffness",
+        k,
+        b.stiffness_min <= k <= b.stiffness_max,
+        f"in [{b.stiffness_min:g}, {b.stiffness_max:g}] N/m",
+    )
     check("count", n, b.count_min <= n <= b.count_max, f"in [{b.count_min:g}, {b.count_max:g}]")
     top = b.spacing_max(n)
-    check("spacing", dl, b.spacing_min <= dl <= top + 1e-12,
-          f"in [{b.spacing_min:g}, {top:.6g}] m for count {n:g} (the n-th gasket at the tube exit)")  # fmt: skip
+    check(
+        "spacing",
+        dl,
+        b.spacing_min <= dl <= top + 1e-12,
+        f"in [{b.spacing_min:g}, {top:.6g}] m for count {n:g} (the n-th gasket at the tube exit)",
+    )

@@ -94,16 +94,21 @@ class Space:
                 np.arange(self.n) > 0, self.min_gap, 0
             )
             parts = np.append(parts, self.tube_length - x[-1])
-            check("design.min_gap_m", self.min_gap, bool(np.all(parts > 0)),
-                  f"below the starting layout's smallest gap {np.min(np.diff(x)):.4g} m")  # fmt: skip
+            check(
+                "design.min_gap_m",
+                self.min_gap,
+                bool(np.all(parts > 0)),
+                f"below the starting layout's smallest gap {np.min(np.diff(x)):.4g} m",
+            )
             z.append(np.log(parts / free))
         return np.concatenate(z)
 
 
 def apply(params: Params, lay: Layout) -> Params:
     """``params`` with the graded layout (traceable; the count's slots exactly)."""
-    g = params.gaskets.replace(stiffness=lay.stiffness_left, stiffness_right=lay.stiffness_right,
-                               positions=lay.positions)  # fmt: skip
+    g = params.gaskets.replace(
+        stiffness=lay.stiffness_left, stiffness_right=lay.stiffness_right, positions=lay.positions
+    )
     return params.replace(gaskets=g)
 
 
@@ -120,13 +125,21 @@ class Goal:
 
     def value(self, m: mx.Metrics):
         v = jnp.maximum(m.vibration_left, m.vibration_right)
-        return (self.weight * m.soft_pitch / self.pitch_ref
-                + (1 - self.weight) * m.soft_load / self.load_ref
-                + self.vibration_weight * v / self.vibration_ref)  # fmt: skip
+        return (
+            self.weight * m.soft_pitch / self.pitch_ref
+            + (1 - self.weight) * m.soft_load / self.load_ref
+            + self.vibration_weight * v / self.vibration_ref
+        )
 
 
-def goal_for(params: Params, weight: float, vibration_weight: float, temperature: float,
-             contact: str, tau=None) -> Goal:  # fmt: skip
+def goal_for(
+    params: Params,
+    weight: float,
+    vibration_weight: float,
+    temperature: float,
+    contact: str,
+    tau=None,
+) -> Goal:
     """The Goal normalised by ``params``' own layout in ``contact`` mode; the temperatures
     (τ_P, τ_F) are ``temperature`` × the smooth baseline's maxima unless ``tau`` is given."""
     if tau is None:
@@ -375,9 +388,18 @@ def _bounds_hit(space: Space, lay: Layout) -> list:
     return out
 
 
-def run(params: Params, table: DesignTable, weight: float, *, vibration_weight: float = 0.0,
-        steps: int = STEPS, lr: float = LR, temperature: float = 0.01, search_steps=None,
-        progress: bool = False) -> Result:  # fmt: skip
+def run(
+    params: Params,
+    table: DesignTable,
+    weight: float,
+    *,
+    vibration_weight: float = 0.0,
+    steps: int = STEPS,
+    lr: float = LR,
+    temperature: float = 0.01,
+    search_steps=None,
+    progress: bool = False,
+) -> Result:
     """The graded optimisation of ``params`` (the config's own layout, trim solved, exact
     slots, ``table.count`` gaskets) at weight w; J normalised by that layout in each mode.
 
@@ -391,8 +413,9 @@ def run(params: Params, table: DesignTable, weight: float, *, vibration_weight: 
         (grades[0], grades[-1]) if grades is not None and len(grades) > 1 else STIFFNESS
     )
     min_gap = MIN_GAP if table.min_gap_m is None else table.min_gap_m
-    space = Space(n, float(params.tube.length), stiffness, min_gap, table.vary,
-                  tuple(float(v) for v in x0))  # fmt: skip
+    space = Space(
+        n, float(params.tube.length), stiffness, min_gap, table.vary, tuple(float(v) for v in x0)
+    )
     full_hard = with_contact(params, "hard")
     h0 = goal_for(params, weight, vibration_weight, temperature, "hard")
     s0 = goal_for(params, weight, vibration_weight, temperature, "smooth", tau=h0.temperature)
@@ -483,9 +506,22 @@ def run(params: Params, table: DesignTable, weight: float, *, vibration_weight: 
         if not rounded.feasible:
             final = None
     best_params = None if final is None else apply(params, final)
-    return Result(weight, vibration_weight, n, table.vary, baseline, uniform, graded, history,
-                  [] if graded is None else _bounds_hit(space, lay), len(history) - 1,
-                  interrupted, best_params, rounded, evaluations)  # fmt: skip
+    return Result(
+        weight,
+        vibration_weight,
+        n,
+        table.vary,
+        baseline,
+        uniform,
+        graded,
+        history,
+        [] if graded is None else _bounds_hit(space, lay),
+        len(history) - 1,
+        interrupted,
+        best_params,
+        rounded,
+        evaluations,
+    )
 
 
 def as_dict(r: Result) -> dict:
@@ -495,17 +531,37 @@ def as_dict(r: Result) -> dict:
         if c is None:
             return None
         row = design_table.column(c.objective, c.metrics)
-        return {"layout": c.layout, "table": row, "constraints": c.constraints,
-                "feasible": c.feasible, "status": c.metrics["status"]}  # fmt: skip
+        return {
+            "layout": c.layout,
+            "table": row,
+            "constraints": c.constraints,
+            "feasible": c.feasible,
+            "status": c.metrics["status"],
+        }
 
-    return {"layout": "graded", "weight": r.weight, "vibration_weight": r.vibration_weight,
-            "count": r.count, "vary": list(r.vary), "contact": "hard", "steps": r.steps,
-            "interrupted": r.interrupted, "baseline": cand(r.baseline),
-            "best_uniform": cand(r.uniform), "graded": cand(r.graded),
-            "graded_over_uniform": None if r.graded is None else r.graded.objective / r.uniform.objective,
-            "rounded": cand(r.rounded), "rounding_evaluations": r.rounding_evaluations,
-            "rounded_over_graded": None if r.rounded is None else r.rounded.objective / r.graded.objective,
-            "at_bounds": r.at_bounds, "history": r.history}  # fmt: skip
+    return {
+        "layout": "graded",
+        "weight": r.weight,
+        "vibration_weight": r.vibration_weight,
+        "count": r.count,
+        "vary": list(r.vary),
+        "contact": "hard",
+        "steps": r.steps,
+        "interrupted": r.interrupted,
+        "baseline": cand(r.baseline),
+        "best_uniform": cand(r.uniform),
+        "graded": cand(r.graded),
+        "graded_over_uniform": None
+        if r.graded is None
+        else r.graded.objective / r.uniform.objective,
+        "rounded": cand(r.rounded),
+        "rounding_evaluations": r.rounding_evaluations,
+        "rounded_over_graded": None
+        if r.rounded is None
+        else r.rounded.objective / r.graded.objective,
+        "at_bounds": r.at_bounds,
+        "history": r.history,
+    }
 
 
 def report(r: Result) -> str:

@@ -82,12 +82,18 @@ def prepare(
     hard = ob.with_mode(base, "hard")
     smooth = ob.with_mode(base, "smooth", relaxed_count=False)
     if refs is None:
-        s = ob.baseline(base, 0.5, temperature=temperature, contact="smooth",
-                        relaxed_count=False)  # fmt: skip
+        s = ob.baseline(base, 0.5, temperature=temperature, contact="smooth", relaxed_count=False)
         h = ob.baseline(base, 0.5, temperature=temperature, contact="hard", relaxed_count=False)
         exit_time = float(ob.evaluate(dz.of_params(base), hard, h).metrics.exit_time)
-        refs = (s.pitch_ref, s.load_ref, h.pitch_ref, h.load_ref, s.tau_pitch, s.tau_load,
-                search_steps(base, exit_time))  # fmt: skip
+        refs = (
+            s.pitch_ref,
+            s.load_ref,
+            h.pitch_ref,
+            h.load_ref,
+            s.tau_pitch,
+            s.tau_load,
+            search_steps(base, exit_time),
+        )
     w = jnp.asarray(weights, jnp.float64)
     ones = jnp.ones_like(w)
     ps, fs, ph, fh, tp, tf = (float(r) for r in refs[:6])
@@ -100,8 +106,9 @@ def prepare(
     def cut(p):
         return p.replace(sim=p.sim.replace(n_steps=n))
 
-    return Setup(base, cut(smooth), hard, bounds_for(base, table),
-                 obj(ps, fs), obj(ph, fh), cut(hard)), refs  # fmt: skip
+    return Setup(
+        base, cut(smooth), hard, bounds_for(base, table), obj(ps, fs), obj(ph, fh), cut(hard)
+    ), refs
 
 
 def bounds_for(base, table: DesignTable) -> dz.Bounds:
@@ -171,8 +178,11 @@ def step(z, count, state, lr, params, obj, bounds):
     (``sepjax.batch.spread``). K = 1 runs the unbatched program: on the default case
     it compiles in 8.8 s, the same step vmapped over one weight in 12.6 s."""
     if np.shape(z)[0] > 1:
-        return batch.spread(_step_many, (z, count, state, lr, params, obj, bounds),
-                            (True, True, True, False, False, True, False))  # fmt: skip
+        return batch.spread(
+            _step_many,
+            (z, count, state, lr, params, obj, bounds),
+            (True, True, True, False, False, True, False),
+        )
     first = functools.partial(jax.tree_util.tree_map, lambda a: a[0])
     out = _step_one(*first((z, count, state)), lr, params, first(obj), bounds)
     return jax.tree_util.tree_map(lambda a: a[None], out)
@@ -221,8 +231,9 @@ def initial_state(setup: Setup, start: np.ndarray | None = None) -> State:
     if start is None:
         start = np.tile(own_design(setup), (k, 1))
     start = np.asarray(start, np.float64)
-    z = np.stack([np.asarray(dz.to_unconstrained(dz.Design(*row), setup.bounds, _INSIDE))
-                  for row in start])  # fmt: skip
+    z = np.stack(
+        [np.asarray(dz.to_unconstrained(dz.Design(*row), setup.bounds, _INSIDE)) for row in start]
+    )
     state = jax.vmap(ADAM.init)(jnp.asarray(z))
     return State(0, z, start[:, 1].copy(), state, z.copy(), np.full(k, np.inf), [], start)
 
@@ -242,8 +253,7 @@ def screen_designs(bounds: dz.Bounds, n: int, seed: int = 0) -> np.ndarray:
     counts = np.arange(np.ceil(b.count_min), np.floor(b.count_max) + 1)
     k_face = qmc.LatinHypercube(d=1, seed=seed + 1).random(len(counts))[:, 0]
     span = max(b.count_max - b.count_min, 1.0)  # a fixed count (min = max) spans nothing
-    face = np.column_stack([k_face, (counts - b.count_min) / span,
-                            np.ones(len(counts))])  # fmt: skip
+    face = np.column_stack([k_face, (counts - b.count_min) / span, np.ones(len(counts))])
     u = np.concatenate([face, qmc.LatinHypercube(d=3, seed=seed).random(n)])
     k = np.exp(np.log(b.stiffness_min) + u[:, 0] * np.log(b.stiffness_max / b.stiffness_min))
     c = np.round(b.count_min + u[:, 1] * (b.count_max - b.count_min))
@@ -281,16 +291,24 @@ def screen(setup: Setup, n: int, seed: int = 0):
 
 def designs_of(z, count, bounds: dz.Bounds) -> np.ndarray:
     """(K, 3) designs (k_e, n, Δl) of unconstrained z (K, 2) at counts (K,)."""
-    d = jax.vmap(dz.from_unconstrained, in_axes=(0, 0, None))(jnp.asarray(z), jnp.asarray(count),
-                                                              bounds)  # fmt: skip
+    d = jax.vmap(dz.from_unconstrained, in_axes=(0, 0, None))(
+        jnp.asarray(z), jnp.asarray(count), bounds
+    )
     return np.stack([np.asarray(d.stiffness), np.asarray(d.count), np.asarray(d.spacing)], axis=1)
 
 
 def advance(state: State, setup: Setup, lr: float, steps: int) -> State:
     """One optimiser step for every weight; records the evaluated designs."""
     rate = learning_rate(state.step, lr, steps)
-    z_new, opt_state, t = step(jnp.asarray(state.z), jnp.asarray(state.count), state.opt_state,
-                               rate, setup.smooth, setup.obj_smooth, setup.bounds)  # fmt: skip
+    z_new, opt_state, t = step(
+        jnp.asarray(state.z),
+        jnp.asarray(state.count),
+        state.opt_state,
+        rate,
+        setup.smooth,
+        setup.obj_smooth,
+        setup.bounds,
+    )
     d = designs_of(state.z, state.count, setup.bounds)
     j, p, lo = (np.asarray(a) for a in (t.objective, t.pitch_term, t.load_term))
     for i in range(len(j)):
@@ -298,8 +316,14 @@ def advance(state: State, setup: Setup, lr: float, steps: int) -> State:
     better = np.isfinite(j) & (j < state.best_objective)
     best_z = np.where(better[:, None], state.z, state.best_z)
     best_j = np.where(better, j, state.best_objective)
-    return dataclasses.replace(state, step=state.step + 1, z=np.asarray(z_new),
-                               opt_state=opt_state, best_z=best_z, best_objective=best_j)  # fmt: skip
+    return dataclasses.replace(
+        state,
+        step=state.step + 1,
+        z=np.asarray(z_new),
+        opt_state=opt_state,
+        best_z=best_z,
+        best_objective=best_j,
+    )
 
 
 @jax.jit

@@ -36,8 +36,15 @@ def history_plots(out: Path, history, hard: list | None = None, final: dict | No
     ax.plot(step, h[:, 2], "--", label="pitch term P/P₀")
     ax.plot(step, h[:, 3], ":", label="load term F/F₀")
     for (s, j, label), marker in zip(hard or [], "oD^*"):
-        ax.plot(s, j, marker, ms=12 if marker == "*" else 7, color="k", mfc="none"
-                if marker != "*" else "k", label=f"{label}, hard mode: J = {j:.4g}")  # fmt: skip
+        ax.plot(
+            s,
+            j,
+            marker,
+            ms=12 if marker == "*" else 7,
+            color="k",
+            mfc="none" if marker != "*" else "k",
+            label=f"{label}, hard mode: J = {j:.4g}",
+        )
     ax.set_xlabel("step")
     ax.set_ylabel("objective (at the integer count)")
     # below the axes: inside, the legend covered the load term's curve
@@ -52,8 +59,14 @@ def history_plots(out: Path, history, hard: list | None = None, final: dict | No
     for ax, col, label, name in zip(axs, (4, 5, 6), ("k_e [N/m]", "n (held)", "Δl [m]"), names):
         ax.plot(step, h[:, col], ".-", label="Adam (smooth)")
         if final is not None:
-            ax.plot(step[-1], final[name], "*", ms=12, color="k",
-                    label=f"returned design: {final[name]:.4g}")  # fmt: skip
+            ax.plot(
+                step[-1],
+                final[name],
+                "*",
+                ms=12,
+                color="k",
+                label=f"returned design: {final[name]:.4g}",
+            )
             ax.legend(fontsize=7, loc="best")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -76,8 +89,9 @@ def pareto_plot(out: Path, rows: list[dict], paper: list[dict]) -> None:
     pitch = [r["pitch_sub_deg"] for r in rows]
     ax.plot(load, pitch, "o-", label="optimised (hard mode)")
     for r, x, y in zip(rows, load, pitch):
-        ax.annotate(f"w={r['weight']:.2f}", (x, y), fontsize=7, xytext=(3, 3),
-                    textcoords="offset points")  # fmt: skip
+        ax.annotate(
+            f"w={r['weight']:.2f}", (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points"
+        )
     for p in paper:
         ax.plot(p["peak_load_N"] / 1e3, p["pitch_sub_deg"], "s", label=p["label"])
     ax.set_xlabel("peak gasket load max(F_L, F_R) [kN]")
@@ -95,13 +109,21 @@ def layout_figure(path: Path, r):
     plt = _plt()
     fig, axs = plt.subplots(1, 3, figsize=(15, 4.2), layout="constrained")
     for ax, side in zip(axs[:2], ("left", "right")):
-        shown = (("best uniform", r.uniform, "s--"), ("graded", r.graded, "o-"),
-                 ("catalogue", r.rounded, "x:"))  # fmt: skip
+        shown = (
+            ("best uniform", r.uniform, "s--"),
+            ("graded", r.graded, "o-"),
+            ("catalogue", r.rounded, "x:"),
+        )
         for name, c, style in shown:
             if c is None:
                 continue
-            ax.plot(c.layout["positions"], c.layout[f"stiffness_{side}"], style, ms=4,
-                    label=f"{name}: J = {c.objective:.4g}")  # fmt: skip
+            ax.plot(
+                c.layout["positions"],
+                c.layout[f"stiffness_{side}"],
+                style,
+                ms=4,
+                label=f"{name}: J = {c.objective:.4g}",
+            )
         ax.set_yscale("log")
         ax.set_xlabel("gasket height above the tube bottom [m]")
         ax.set_ylabel("stiffness k [N/m]")
@@ -112,8 +134,13 @@ def layout_figure(path: Path, r):
     hard = [h["hard_objective"] for h in r.history]
     ok = [h["hard_feasible"] for h in r.history]
     axs[2].plot(steps, hard, "-", lw=0.8, color="0.5", label="hard J of each iterate")
-    axs[2].plot([s for s, o in zip(steps, ok) if o], [h for h, o in zip(hard, ok) if o], "o", ms=3,
-                label="feasible in hard contact")  # fmt: skip
+    axs[2].plot(
+        [s for s, o in zip(steps, ok) if o],
+        [h for h, o in zip(hard, ok) if o],
+        "o",
+        ms=3,
+        label="feasible in hard contact",
+    )
     axs[2].axhline(r.uniform.objective, ls="--", color="k", lw=0.8, label="best uniform")
     axs[2].set_xlabel("Adam step")
     axs[2].set_ylabel("hard-mode J")

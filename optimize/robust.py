@@ -65,8 +65,9 @@ def parse_measure(text: str) -> Measure:
     except ValueError:
         a = math.nan
     if kind != "cvar" or not (0.0 <= a < 1.0):
-        raise ConfigError(f"--robust {text!r}: must be mean or cvar:a with a in [0, 1), "
-                          "e.g. cvar:0.9")  # fmt: skip
+        raise ConfigError(
+            f"--robust {text!r}: must be mean or cvar:a with a in [0, 1), e.g. cvar:0.9"
+        )
     return Measure("cvar", a)
 
 
@@ -88,8 +89,9 @@ def aggregate(j, measure: Measure):
 SECTIONS = ("env", "uuv", "sub", "tube", "gaskets", "launch")  # what a condition may change
 
 
-@functools.partial(jax.tree_util.register_dataclass, data_fields=["sections", "factor"],
-                   meta_fields=[])  # fmt: skip
+@functools.partial(
+    jax.tree_util.register_dataclass, data_fields=["sections", "factor"], meta_fields=[]
+)
 @dataclasses.dataclass(frozen=True)
 class Conditions:
     """M launch conditions, applied once (derived keys and trim redone per condition):
@@ -118,24 +120,32 @@ def _build(cfg, base, sig, rows: dict, factor, block: int | None = None) -> Cond
     derived = tuple(k for k in cfg.derived_keys if k != "gaskets.spacing")
     m = len(next(iter(rows.values()))) if rows else len(factor)
     if not sig:  # nothing but the gasket tolerance changes: the base as it is
-        sections = {s: jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (m, *jnp.shape(a))),
-                                              getattr(base, s)) for s in SECTIONS}  # fmt: skip
+        sections = {
+            s: jax.tree_util.tree_map(
+                lambda a: jnp.broadcast_to(a, (m, *jnp.shape(a))), getattr(base, s)
+            )
+            for s in SECTIONS
+        }
     else:
         block = block or m
         parts = []
         for lo in range(0, m, block):
             real = min(block, m - lo)
-            part = {k: np.concatenate([v[lo : lo + real], np.repeat(v[lo + real - 1 : lo + real],
-                                                                    block - real, 0)])
-                    for k, v in rows.items()}  # fmt: skip
+            part = {
+                k: np.concatenate(
+                    [v[lo : lo + real], np.repeat(v[lo + real - 1 : lo + real], block - real, 0)]
+                )
+                for k, v in rows.items()
+            }
             out = _applied(base, part, sig=sig, derived=derived, retrim=cfg.needs_trim)
             parts.append(jax.tree_util.tree_map(lambda a, r=real: a[:r], out))
         sections = jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts)
     return Conditions(sections, None if factor is None else jnp.asarray(factor))
 
 
-def conditions(cfg, unc: un.Uncertainty, base, samples: int, seed: int,
-               block: int | None = None) -> Conditions:  # fmt: skip
+def conditions(
+    cfg, unc: un.Uncertainty, base, samples: int, seed: int, block: int | None = None
+) -> Conditions:
     """The M = ``samples`` conditions of ``unc`` drawn from ``seed``, on ``base``'s Params
     (applied in blocks of ``block``, default all at once)."""
     sig = []
@@ -218,8 +228,12 @@ def _robust_step(z, count, state, lr, params, obj, bounds, c, measure):
 
 def scalar_objective(o: ob.Objective) -> ob.Objective:
     """The first weight's Objective of a (K,)-batched one, as plain floats."""
-    return ob.Objective(*(float(np.ravel(np.asarray(v))[0]) for v in
-                          (o.weight, o.pitch_ref, o.load_ref, o.tau_pitch, o.tau_load)))  # fmt: skip
+    return ob.Objective(
+        *(
+            float(np.ravel(np.asarray(v))[0])
+            for v in (o.weight, o.pitch_ref, o.load_ref, o.tau_pitch, o.tau_load)
+        )
+    )
 
 
 def with_steps(params, n: int):
@@ -247,8 +261,12 @@ def full_run_block(setup: loop.Setup, pair, c: Conditions, size: int):
     parts = []
     for block, real in chunks(c, size):
         pair = np.asarray(pair, np.float64)
-        t = batch.spread(_hard_block, (*pair.T, setup.hard, obj, block),
-                         (False, False, False, False, False, True), out_axis=1)  # fmt: skip
+        t = batch.spread(
+            _hard_block,
+            (*pair.T, setup.hard, obj, block),
+            (False, False, False, False, False, True),
+            out_axis=1,
+        )
         parts.append(jax.tree_util.tree_map(lambda a, r=real: np.asarray(a)[:, :r], t))
     return jax.tree_util.tree_map(lambda *a: np.concatenate(a, axis=1), *parts)
 
@@ -261,8 +279,16 @@ def search_length(setup: loop.Setup, c: Conditions, design) -> int:
     return loop.search_steps(setup.base, slowest)
 
 
-def optimise(setup: loop.Setup, nominal, c: Conditions, measure: Measure, *, steps: int,
-             lr: float, progress=None):  # fmt: skip
+def optimise(
+    setup: loop.Setup,
+    nominal,
+    c: Conditions,
+    measure: Measure,
+    *,
+    steps: int,
+    lr: float,
+    progress=None,
+):
     """Adam on the robust objective from the nominal optimum ``nominal`` (3,).
 
     Returns a dict: the chosen design (3,), its hard robust objective on the M
@@ -281,8 +307,11 @@ def optimise(setup: loop.Setup, nominal, c: Conditions, measure: Measure, *, ste
         for i in range(steps):
             rate = loop.learning_rate(i, lr, steps)
             z_new, state, v, _ = batch.spread(
-                _robust_step, (z, count, state, rate, smooth, obj_s, b, c, measure),
-                (False,) * 7 + (True, False), out_axis=None)  # fmt: skip
+                _robust_step,
+                (z, count, state, rate, smooth, obj_s, b, c, measure),
+                (False,) * 7 + (True, False),
+                out_axis=None,
+            )
             v = float(v)
             history.append((i, v, *np.asarray(loop.designs_of(z[None], count[None], b))[0]))
             if np.isfinite(v) and v < best_v:
@@ -304,9 +333,16 @@ def optimise(setup: loop.Setup, nominal, c: Conditions, measure: Measure, *, ste
     j = np.concatenate([np.asarray(x.objective) for x in t])[:5]
     values, status = judged(j, np.concatenate([mx.status(x.metrics) for x in t])[:5], measure)
     pick = int(loop.choose(values[None], status[None])[0])
-    return {"design": cand[pick], "objective": float(values[pick]), "status": int(status[pick]),
-            "candidates": cand, "candidate_objectives": values, "history": history,
-            "search_steps": n_search, "interrupted": interrupted}  # fmt: skip
+    return {
+        "design": cand[pick],
+        "objective": float(values[pick]),
+        "status": int(status[pick]),
+        "candidates": cand,
+        "candidate_objectives": values,
+        "history": history,
+        "search_steps": n_search,
+        "interrupted": interrupted,
+    }
 
 
 def distribution(values) -> dict:
@@ -326,13 +362,17 @@ def evaluate(setup: loop.Setup, pair, c: Conditions, measure: Measure, size: int
     values, _ = judged(t.objective, st, measure)
     out = []
     for i in range(2):
-        out.append({
-            "objective": distribution(np.asarray(t.objective)[i]),
-            "robust_objective": float(values[i]),
-            "pitch_sub_deg": distribution(np.degrees(np.asarray(t.metrics.pitch_sub)[i])),
-            "peak_load_N": distribution(np.asarray(t.metrics.peak_load)[i]),
-            "vibration_load_N": distribution(np.asarray(mx.SCALAR_OF["vibration_load_N"](t.metrics))[i]),
-            "valid_fraction": float(np.mean(st[i] == mx.OK)),
-            "statuses": {mx.STATUS[s]: int(np.sum(st[i] == s)) for s in np.unique(st[i])},
-        })  # fmt: skip
+        out.append(
+            {
+                "objective": distribution(np.asarray(t.objective)[i]),
+                "robust_objective": float(values[i]),
+                "pitch_sub_deg": distribution(np.degrees(np.asarray(t.metrics.pitch_sub)[i])),
+                "peak_load_N": distribution(np.asarray(t.metrics.peak_load)[i]),
+                "vibration_load_N": distribution(
+                    np.asarray(mx.SCALAR_OF["vibration_load_N"](t.metrics))[i]
+                ),
+                "valid_fraction": float(np.mean(st[i] == mx.OK)),
+                "statuses": {mx.STATUS[s]: int(np.sum(st[i] == s)) for s in np.unique(st[i])},
+            }
+        )
     return out

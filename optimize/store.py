@@ -68,8 +68,14 @@ def save_checkpoint(out: Path, state: State, *, pareto_weights=None) -> None:
     checkpoint's step."""
     leaves = jax.tree_util.tree_leaves(state.opt_state)
     arrays = {f"opt_{i}": np.asarray(a) for i, a in enumerate(leaves)}
-    arrays.update(step=np.asarray(state.step), z=state.z, count=state.count,
-                  best_z=state.best_z, best_objective=state.best_objective, start=state.start)  # fmt: skip
+    arrays.update(
+        step=np.asarray(state.step),
+        z=state.z,
+        count=state.count,
+        best_z=state.best_z,
+        best_objective=state.best_objective,
+        start=state.start,
+    )
     write_history(out / "history.csv", state.history, pareto_weights=pareto_weights)
     atomic_write(out / "checkpoint.npz", lambda f: np.savez(f, **arrays))
 
@@ -79,13 +85,24 @@ def load_checkpoint(out: Path, template: State, *, pareto_weights=None) -> State
     with np.load(out / "checkpoint.npz") as f:
         data = {k: f[k] for k in f.files}
     if "count" not in data or data["z"].shape != template.z.shape:
-        raise ValueError(f"{out}/checkpoint.npz: written by an older optimiser (the count was "
-                         "relaxed then); start a new run")  # fmt: skip
+        raise ValueError(
+            f"{out}/checkpoint.npz: written by an older optimiser (the count was "
+            "relaxed then); start a new run"
+        )
     treedef = jax.tree_util.tree_structure(template.opt_state)
     n = treedef.num_leaves
     opt_state = jax.tree_util.tree_unflatten(treedef, [data[f"opt_{i}"] for i in range(n)])
     step = int(data["step"])
-    history = [r for r in read_history(out / "history.csv", pareto_weights=pareto_weights)
-               if r[1] < step]  # fmt: skip
-    return State(step, data["z"], data["count"], opt_state, data["best_z"],
-                 data["best_objective"], history, data["start"])  # fmt: skip
+    history = [
+        r for r in read_history(out / "history.csv", pareto_weights=pareto_weights) if r[1] < step
+    ]
+    return State(
+        step,
+        data["z"],
+        data["count"],
+        opt_state,
+        data["best_z"],
+        data["best_objective"],
+        history,
+        data["start"],
+    )

@@ -6,8 +6,16 @@ from __future__ import annotations
 
 from sepjax import metrics as mx
 
-ROWS = ("objective", "pitch_sub_deg", "peak_load_N", "peak_gasket_force_N", "min_clearance_mm",
-        "pitch_uuv_deg", "vibration_load_N", "exit_speed_mps")  # fmt: skip
+ROWS = (
+    "objective",
+    "pitch_sub_deg",
+    "peak_load_N",
+    "peak_gasket_force_N",
+    "min_clearance_mm",
+    "pitch_uuv_deg",
+    "vibration_load_N",
+    "exit_speed_mps",
+)
 
 
 def column(objective: float, summary: dict) -> dict:

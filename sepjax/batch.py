@@ -86,8 +86,10 @@ def stack(params_list: Sequence) -> object:
                 "to one slot count)"
             )
     leaves = [jax.tree_util.tree_leaves(p) for p in params_list]
-    stacked = [np.stack([np.asarray(leaf[j], np.float64) for leaf in leaves])
-               for j in range(len(leaves[0]))]  # fmt: skip
+    stacked = [
+        np.stack([np.asarray(leaf[j], np.float64) for leaf in leaves])
+        for j in range(len(leaves[0]))
+    ]
     return jax.tree_util.tree_unflatten(first, stacked)
 
 
@@ -234,8 +236,10 @@ def spread(fn, args: tuple, batched: Sequence[bool], *, out_axis: int | None = 0
     split = pad == 0 or out_axis is not None
     if pad and split:
         rows = np.minimum(np.arange(b + pad), b - 1)
-        args = tuple(jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], a) if f else a
-                     for a, f in zip(args, batched))  # fmt: skip
+        args = tuple(
+            jax.tree_util.tree_map(lambda x: np.asarray(x)[rows], a) if f else a
+            for a, f in zip(args, batched)
+        )
     whole = NamedSharding(m, PartitionSpec())
     parts = NamedSharding(m, PartitionSpec("batch")) if split else whole
     placed = tuple(_place(a, parts if f else whole) for a, f in zip(args, batched))

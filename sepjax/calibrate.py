@@ -163,11 +163,17 @@ def _check_key(where, key, *, element_ok):
     element = k.index is not None or k.factor
     kind = SCHEMA.get(section, {}).get(name)
     if kind is None or section in ("sim", "sepjax"):
-        _err(where, f"{key!r} is not a numeric config key of [env], [uuv], [sub], [tube], "
-                    "[gaskets] or [launch]")  # fmt: skip
+        _err(
+            where,
+            f"{key!r} is not a numeric config key of [env], [uuv], [sub], [tube], "
+            "[gaskets] or [launch]",
+        )
     if kind == LIST and not (element_ok and element):
-        _err(where, f"{key!r} is a list: name one element, {section}.{name}[i], or a factor "
-                    f"on all of it, {section}.{name}*")  # fmt: skip
+        _err(
+            where,
+            f"{key!r} is a list: name one element, {section}.{name}[i], or a factor "
+            f"on all of it, {section}.{name}*",
+        )
     if kind == NUM and element:
         _err(where, f"{key!r}: {section}.{name} is a number, not a list")
     if kind not in (NUM, LIST):
@@ -263,9 +269,14 @@ def parse(tree: dict, source="targets") -> Spec:
             _err(where, f"metric = {metric!r} must be one of {', '.join(METRICS)}")
         if "value" not in t:
             _err(where, "needs value = the number to fit")
-        targets.append(Target(_case(t.get("set", {}), where, cases), metric,
-                              _number(f"{where} value", t["value"]),
-                              _number(f"{where} sigma", t.get("sigma", 1.0), positive=True)))  # fmt: skip
+        targets.append(
+            Target(
+                _case(t.get("set", {}), where, cases),
+                metric,
+                _number(f"{where} value", t["value"]),
+                _number(f"{where} sigma", t.get("sigma", 1.0), positive=True),
+            )
+        )
     constraints = []
     for i, c in enumerate(tree.get("constraint", [])):
         where = f"{source} constraint {i + 1}"
@@ -293,10 +304,20 @@ def parse(tree: dict, source="targets") -> Spec:
     if not targets:
         _err(source, "needs at least one [[target]]")
     # A held trim output is a target too: it misses only where its key hits a bound.
-    targets += [Target(targets[0].case, TRIM_METRICS[k], v[0], HOLD_SIGMA * max(abs(v[0]), 1.0))
-                for k, v in hold.items()]  # fmt: skip
-    return Spec(tuple(free), tie, hold, dict(search), tuple(cases), tuple(targets),
-                tuple(constraints), **opts)  # fmt: skip
+    targets += [
+        Target(targets[0].case, TRIM_METRICS[k], v[0], HOLD_SIGMA * max(abs(v[0]), 1.0))
+        for k, v in hold.items()
+    ]
+    return Spec(
+        tuple(free),
+        tie,
+        hold,
+        dict(search),
+        tuple(cases),
+        tuple(targets),
+        tuple(constraints),
+        **opts,
+    )
 
 
 def load(path) -> Spec:
@@ -327,8 +348,10 @@ def case_params(cfg: Config, spec: Spec, *, search: bool, contact: str):
             raise ConfigError(f"case {i + 1} ({case}): {e}") from None
         d = c.derived_keys
         if derived is not None and d != derived:
-            raise ConfigError(f"case {i + 1} ({case}): sets a derived key ({set(derived) ^ set(d)}) "
-                              "that the other cases derive; give it in every case or in none")  # fmt: skip
+            raise ConfigError(
+                f"case {i + 1} ({case}): sets a derived key ({set(derived) ^ set(d)}) "
+                "that the other cases derive; give it in every case or in none"
+            )
         derived = d
         out.append(p)
     return common_slots(out), derived
@@ -424,9 +447,11 @@ def residuals(spec: Spec, values, jacobian=None):
         return r
     jac = np.asarray(jacobian)
     rows = [jac[t.case, idx[t.metric]] / t.sigma for t in spec.targets]
-    rows += [(g > 0) * (c.than.grad(jac, idx) - c.greater.grad(jac, idx)) / c.sigma
-             + np.zeros(jac.shape[-1])
-             for g, c in zip(gap, spec.constraints)]  # fmt: skip
+    rows += [
+        (g > 0) * (c.than.grad(jac, idx) - c.greater.grad(jac, idx)) / c.sigma
+        + np.zeros(jac.shape[-1])
+        for g, c in zip(gap, spec.constraints)
+    ]
     return r, np.stack(rows)
 
 
@@ -447,8 +472,10 @@ class Problem:
         self.span = np.array([f.high - f.low for f in spec.free])
         self.retrim = cfg.needs_trim
         if spec.hold and not self.retrim:
-            raise ConfigError("calibrate.hold: needs the trim solved (uuv.alpha, uuv.thrust and "
-                              'uuv.elevator_moment "trim", the default)')  # fmt: skip
+            raise ConfigError(
+                "calibrate.hold: needs the trim solved (uuv.alpha, uuv.thrust and "
+                'uuv.elevator_moment "trim", the default)'
+            )
         model = make_model(spec, self.cases, self.masks, derived, self.retrim)
         low, span = jnp.asarray(self.low), jnp.asarray(self.span)
 
@@ -540,8 +567,17 @@ def hard_finish(u0, r0, hard_residual, smooth_residual_and_jacobian, max_nfev: i
             j = smooth_residual_and_jacobian(v)[1]
             return np.where(np.isfinite(j), j, 0.0)
 
-        sol = least_squares(fun, u, jac=jac, bounds=(0.0, 1.0), method="trf", max_nfev=max_nfev,
-                            xtol=1e-8, ftol=1e-8, gtol=1e-10)  # fmt: skip
+        sol = least_squares(
+            fun,
+            u,
+            jac=jac,
+            bounds=(0.0, 1.0),
+            method="trf",
+            max_nfev=max_nfev,
+            xtol=1e-8,
+            ftol=1e-8,
+            gtol=1e-10,
+        )
         trial = sol.x
         for _ in range(2):  # the full step, then half of it
             r_t = hard_residual(trial)
@@ -611,10 +647,26 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
             j = both(u)[2]
             return np.where(np.isfinite(j), j, 0.0)
 
-        sol = least_squares(fun, pts[i], jac=jac, bounds=(0.0, 1.0), method="trf",
-                            max_nfev=spec.max_iterations, xtol=1e-6, ftol=1e-6, gtol=1e-8)  # fmt: skip
-        refined.append({"start": pts[i], "u": sol.x, "smooth_cost": cost(sol.fun),
-                        "screen_cost": costs[i], "evaluations": state["n"]})  # fmt: skip
+        sol = least_squares(
+            fun,
+            pts[i],
+            jac=jac,
+            bounds=(0.0, 1.0),
+            method="trf",
+            max_nfev=spec.max_iterations,
+            xtol=1e-6,
+            ftol=1e-6,
+            gtol=1e-8,
+        )
+        refined.append(
+            {
+                "start": pts[i],
+                "u": sol.x,
+                "smooth_cost": cost(sol.fun),
+                "screen_cost": costs[i],
+                "evaluations": state["n"],
+            }
+        )
 
     # The hard finish from the best point so far by hard cost (search run).
     def hard_residual(u):
@@ -628,8 +680,9 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
     *_, (_, seed_rs) = hard.batch_residuals(np.stack(seeds), block)  # one batched call
     seed_costs = [cost(r) for r in seed_rs]
     seed = int(np.argmin(seed_costs))
-    u_fin, c_fin, finish_history = hard_finish(seeds[seed], seed_rs[seed], hard_residual,
-                                               smooth_rj, spec.max_iterations, log)  # fmt: skip
+    u_fin, c_fin, finish_history = hard_finish(
+        seeds[seed], seed_rs[seed], hard_residual, smooth_rj, spec.max_iterations, log
+    )
     # Score on the full run, hard mode, and keep the best.
     full_hard = problem(False, "hard")
     phases = [f"start {i + 1} refined in smooth contact" for i in range(len(refined))]
@@ -660,46 +713,75 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
         "params": {f.key: float(v) for f, v in zip(spec.free, x)},
         "tied": {k: float(_get(fitted, Free(k, 0, 1))) for k in spec.tie},
         "held": {h[1]: float(_get(fitted, Free(h[1], 0, 1))) for h in spec.hold.values()},
-        "trim": {"thrust_N": float(fitted.uuv.thrust), "elevator_moment_Nm": float(fitted.uuv.elevator_moment),
-                 "alpha_deg": math.degrees(float(fitted.uuv.alpha))},
+        "trim": {
+            "thrust_N": float(fitted.uuv.thrust),
+            "elevator_moment_Nm": float(fitted.uuv.elevator_moment),
+            "alpha_deg": math.degrees(float(fitted.uuv.alpha)),
+        },
         "bounds": {f.key: [f.low, f.high] for f in spec.free},
         "active_bounds": [f.key for f, ui in zip(spec.free, u) if ui < 1e-6 or ui > 1 - 1e-6],
         "targets": [
-            {"set": spec.cases[t.case], "metric": t.metric, "value": t.value, "sigma": t.sigma,
-             "smooth": float(v_smooth[t.case, idx[t.metric]]), "hard": float(v_hard[t.case, idx[t.metric]]),
-             "residual_smooth": float(r_smooth[j]), "residual_hard": float(r_hard[j])}
+            {
+                "set": spec.cases[t.case],
+                "metric": t.metric,
+                "value": t.value,
+                "sigma": t.sigma,
+                "smooth": float(v_smooth[t.case, idx[t.metric]]),
+                "hard": float(v_hard[t.case, idx[t.metric]]),
+                "residual_smooth": float(r_smooth[j]),
+                "residual_hard": float(r_hard[j]),
+            }
             for j, t in enumerate(spec.targets)
         ],
         "constraints": [
-            {"greater": c.greater.describe(spec.cases), "than": c.than.describe(spec.cases),
-             "hard": [float(c.greater.of(v_hard, idx)), float(c.than.of(v_hard, idx))],
-             "holds_hard": bool(c.greater.of(v_hard, idx) > c.than.of(v_hard, idx)),
-             "residual_hard": float(r_hard[len(spec.targets) + j])}
+            {
+                "greater": c.greater.describe(spec.cases),
+                "than": c.than.describe(spec.cases),
+                "hard": [float(c.greater.of(v_hard, idx)), float(c.than.of(v_hard, idx))],
+                "holds_hard": bool(c.greater.of(v_hard, idx) > c.than.of(v_hard, idx)),
+                "residual_hard": float(r_hard[len(spec.targets) + j]),
+            }
             for j, c in enumerate(spec.constraints)
         ],
         "cost_hard": cost(r_hard),
         "cost_smooth": cost(r_smooth),
         "jacobian_condition_number": float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf,
         "jacobian_units": "residuals per unit of each free parameter's range (high - low)",
-        "jacobian_column_norms": {f.key: float(v) for f, v in zip(spec.free, np.linalg.norm(jac, axis=0))},
-        "starts": [{"start": dict(zip([f.key for f in spec.free], map(float, hard.physical(r["start"])))),
-                    "fitted": dict(zip([f.key for f in spec.free], map(float, hard.physical(r["u"])))),
-                    "screen_cost_hard": r["screen_cost"], "smooth_cost": r["smooth_cost"],
-                    "hard_cost_full_run": hard_costs[i], "evaluations": r["evaluations"]}
-                   for i, r in enumerate(refined)],
+        "jacobian_column_norms": {
+            f.key: float(v) for f, v in zip(spec.free, np.linalg.norm(jac, axis=0))
+        },
+        "starts": [
+            {
+                "start": dict(
+                    zip([f.key for f in spec.free], map(float, hard.physical(r["start"])))
+                ),
+                "fitted": dict(zip([f.key for f in spec.free], map(float, hard.physical(r["u"])))),
+                "screen_cost_hard": r["screen_cost"],
+                "smooth_cost": r["smooth_cost"],
+                "hard_cost_full_run": hard_costs[i],
+                "evaluations": r["evaluations"],
+            }
+            for i, r in enumerate(refined)
+        ],
         "screen": {"points": int(spec.screen), "best_cost_hard": float(min(costs))},
         "result_phase": phases[best],
         "phases": {
             "screen_best_cost_hard": float(min(costs)),
-            "smooth_refinement_best_cost_hard": float(min(seed_costs[: len(refined)], default=math.nan)),
-            "hard_finish": {"from": phases[seed], "cost_hard_start": finish_history[0],
-                            "cost_hard": c_fin, "steps": len(finish_history) - 1,
-                            "cost_hard_after_each_step": finish_history[1:],
-                            "fitted": dict(zip([f.key for f in spec.free], map(float, hard.physical(u_fin))))},
+            "smooth_refinement_best_cost_hard": float(
+                min(seed_costs[: len(refined)], default=math.nan)
+            ),
+            "hard_finish": {
+                "from": phases[seed],
+                "cost_hard_start": finish_history[0],
+                "cost_hard": c_fin,
+                "steps": len(finish_history) - 1,
+                "cost_hard_after_each_step": finish_history[1:],
+                "fitted": dict(zip([f.key for f in spec.free], map(float, hard.physical(u_fin)))),
+            },
             "cost_hard_full_run": {p: float(c) for p, c in zip(phases, hard_costs)},
         },
         "seconds": time.perf_counter() - t_start,
-    }  # fmt: skip
+    }
     result["_fitted_params"] = fitted
     return result
 

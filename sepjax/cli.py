@@ -65,19 +65,31 @@ def setup_process() -> None:
 
 def _common(p: argparse.ArgumentParser):
     p.add_argument("config", nargs="?", help="TOML config file (default: the paper case)")
-    p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="SECTION.KEY=VALUE", help="override one config key (repeatable)")  # fmt: skip
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one config key (repeatable)",
+    )
 
 
 def distributed_args(p: argparse.ArgumentParser, what: str = "the sweep"):
     g = p.add_argument_group("across processes and hosts (README, 'Across processes and hosts')")
-    g.add_argument("--coordinator", metavar="HOST:PORT",
-                   help="process 0's address; every process runs the same command")  # fmt: skip
+    g.add_argument(
+        "--coordinator",
+        metavar="HOST:PORT",
+        help="process 0's address; every process runs the same command",
+    )
     g.add_argument("--num-processes", type=int, metavar="N", help=f"processes in {what}")
     g.add_argument("--process-id", type=int, metavar="I", help="this process, 0 .. N-1")
-    g.add_argument("--distributed", action="store_true",
-                   help="join with the address, count and id read from the cluster's "
-                   "environment (SLURM, Open MPI, …)")  # fmt: skip
+    g.add_argument(
+        "--distributed",
+        action="store_true",
+        help="join with the address, count and id read from the cluster's "
+        "environment (SLURM, Open MPI, …)",
+    )
 
 
 def join(args, prog: str = "sepjax") -> bool:
@@ -92,8 +104,10 @@ def join(args, prog: str = "sepjax") -> bool:
     except ValueError as e:
         raise ConfigError(str(e)) from None
     if args.out is None and args.resume is None:
-        raise ConfigError("--out: required across processes (every process names the same "
-                          "folder, on storage every process can read)")  # fmt: skip
+        raise ConfigError(
+            "--out: required across processes (every process names the same "
+            "folder, on storage every process can read)"
+        )
     try:
         distributed.start(group)
     except distributed.JoinError as e:
@@ -126,19 +140,32 @@ def parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
     sim.add_argument("--force", action="store_true", help=FORCE_HELP)
     sim.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    sim.add_argument("--check-dt", action="store_true",
-                     help="run with sim.dt and sim.dt/2, print the change in every summary "
-                     "metric, write nothing")  # fmt: skip
+    sim.add_argument(
+        "--check-dt",
+        action="store_true",
+        help="run with sim.dt and sim.dt/2, print the change in every summary "
+        "metric, write nothing",
+    )
     tr = sub.add_parser("trim", help="solve the constant-speed trim (MODEL.md §6)")
     _common(tr)
     tr.add_argument("--json", action="store_true", help="print JSON")
     sw = sub.add_parser("sweep", help="evaluate a grid or a Monte Carlo batch of configs")
     _common(sw)
-    sw.add_argument("--grid", action="append", default=[], metavar="SECTION.KEY=V1,V2,...",
-                    help="a grid axis (repeatable; the full product is run)")  # fmt: skip
+    sw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=V1,V2,...",
+        help="a grid axis (repeatable; the full product is run)",
+    )
     sw.add_argument("--samples", type=int, help="Monte Carlo: number of draws")
-    sw.add_argument("--vary", action="append", default=[],
-                    metavar="SECTION.KEY=uniform:A:B|normal:M:S", help="a random key (repeatable)")  # fmt: skip
+    sw.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=uniform:A:B|normal:M:S",
+        help="a random key (repeatable)",
+    )
     sw.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
     sw.add_argument("--chunk", type=int, default=64, help="samples per compiled call (default 64)")
     sw.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
@@ -262,8 +289,10 @@ def _check_dt_cmd(cfg, params) -> int:
         print(f"{k:<28s} {a:>16.6g} {b:>18.6g} {100 * rel:>9.3g}%")
     print(f"{'status':<28s} {s1['status']:>16s} {s2['status']:>18s}")
     if worst[1] is not None:
-        print(f"largest change: {100 * worst[0]:.3g} % ({worst[1]}); halve sim.dt again "
-              "if that is more than you can accept")  # fmt: skip
+        print(
+            f"largest change: {100 * worst[0]:.3g} % ({worst[1]}); halve sim.dt again "
+            "if that is more than you can accept"
+        )
     return 0
 
 
@@ -309,8 +338,11 @@ def _simulate_cmd(args) -> int:
         return 0
     for s in summary["strikes"]:
         print(f"sepjax: strike: {strike_line(s)}", file=sys.stderr)
-    print(f"sepjax: failed separation (status {summary['status']}); the metrics in "
-          f'{out}/summary.json are flagged "valid": false', file=sys.stderr)  # fmt: skip
+    print(
+        f"sepjax: failed separation (status {summary['status']}); the metrics in "
+        f'{out}/summary.json are flagged "valid": false',
+        file=sys.stderr,
+    )
     return EXIT_FAILED
 
 
@@ -332,8 +364,10 @@ def _compare_with_hard(out: Path, summary: dict, params) -> list[str]:
     for k, r in diffs.items():
         if r is not None and abs(r) > mx.SMOOTH_HARD_WARN:
             label, unit = mx.SCALAR_LABELS[k]
-            lines.append(f"smooth contact reads {label} {summary[k]:.4g} {unit}, hard "
-                         f"{h[k]:.4g} {unit} ({100 * r:+.1f} %)")  # fmt: skip
+            lines.append(
+                f"smooth contact reads {label} {summary[k]:.4g} {unit}, hard "
+                f"{h[k]:.4g} {unit} ({100 * r:+.1f} %)"
+            )
     return lines
 
 
@@ -353,20 +387,28 @@ def _report(s: dict, out: Path, *, plots: bool):
     def fmt(v, unit):
         return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.4g} {unit}"
 
-    mode = {"hard": "hard (the paper's step switches, the reference)",
-            "smooth": "smooth (the differentiable approximation; hard is the reference)"}  # fmt: skip
+    mode = {
+        "hard": "hard (the paper's step switches, the reference)",
+        "smooth": "smooth (the differentiable approximation; hard is the reference)",
+    }
     print(f"wrote {out}/ (trajectory.npz, summary.json, config.toml{', plots' if plots else ''})")
     print(f"  contact                     {mode[s['contact']]}")
-    print(f"  status                      {s['status']}"
-          f"{'' if s['valid'] else ' (a failed separation: the metrics are flagged invalid)'}")  # fmt: skip
+    print(
+        f"  status                      {s['status']}"
+        f"{'' if s['valid'] else ' (a failed separation: the metrics are flagged invalid)'}"
+    )
     print(f"  sub-vehicle peak pitch      {fmt(s['pitch_sub_deg'], 'deg')}")
     print(f"  UUV peak pitch change       {fmt(s['pitch_uuv_deg'], 'deg')}")
     print(f"  peak combined wall load     {fmt(s['peak_load_N'], 'N')} (all gaskets on one wall)")
     print(f"  peak single-gasket force    {fmt(s['peak_gasket_force_N'], 'N')}")
-    print(f"  vibration load (RMS)        {fmt(s['vibration_load_N'], 'N')} "
-          "(high-passed wall force, larger wall)")  # fmt: skip
-    print(f"  exit time / speed           {fmt(s['exit_time_s'], 's')} / "
-          f"{fmt(s['exit_speed_mps'], 'm/s')}")  # fmt: skip
+    print(
+        f"  vibration load (RMS)        {fmt(s['vibration_load_N'], 'N')} "
+        "(high-passed wall force, larger wall)"
+    )
+    print(
+        f"  exit time / speed           {fmt(s['exit_time_s'], 's')} / "
+        f"{fmt(s['exit_speed_mps'], 'm/s')}"
+    )
     print(f"  min clearance               {fmt(s['min_clearance_mm'], 'mm')}")
 
 
@@ -381,14 +423,18 @@ def _sweep_cmd(args) -> int:
     try:
         return _sweep_points(args, sweep, write)
     except batch.ProcessGroupLost as e:
-        lost(f"sepjax: error: lost the process group ({e}); the rows finished before are in "
-              f"{folder}/sweep.csv: continue with sepjax sweep --resume {folder}")  # fmt: skip
+        lost(
+            f"sepjax: error: lost the process group ({e}); the rows finished before are in "
+            f"{folder}/sweep.csv: continue with sepjax sweep --resume {folder}"
+        )
 
 
 def _sweep_done(table, folder, write):
     if not write:
-        print(f"process {jax.process_index()}: evaluated its share of {len(table)} rows; "
-              "process 0 writes them")  # fmt: skip
+        print(
+            f"process {jax.process_index()}: evaluated its share of {len(table)} rows; "
+            "process 0 writes them"
+        )
         return 0
     _warn_statuses(table)
     modes = Counter(r.get("contact") or "unrecorded" for r in table)
@@ -400,23 +446,33 @@ def _sweep_done(table, folder, write):
 def _sweep_points(args, sweep, write) -> int:
     if args.resume is not None:
         cfg = Config.load(args.resume / "base.toml")
-        table = sweep.run(cfg, [], args.resume, chunk=args.chunk, resume=True,
-                          plots=not args.no_plots, write=write)  # fmt: skip
+        table = sweep.run(
+            cfg,
+            [],
+            args.resume,
+            chunk=args.chunk,
+            resume=True,
+            plots=not args.no_plots,
+            write=write,
+        )
         return _sweep_done(table, args.resume, write)
     if args.chunk < 1:
         raise ConfigError(must("--chunk", args.chunk, "an integer >= 1"))
     if args.grid and args.samples is not None:
         raise ConfigError("sweep: give --grid (a product grid) or --samples with --vary, not both")
     if not args.grid and args.samples is None:
-        raise ConfigError("sweep: nothing to sweep: give --grid section.key=v1,v2,... or "
-                          "--samples N with --vary section.key=uniform:a:b")  # fmt: skip
+        raise ConfigError(
+            "sweep: nothing to sweep: give --grid section.key=v1,v2,... or "
+            "--samples N with --vary section.key=uniform:a:b"
+        )
     if args.samples is not None:
         if args.samples < 1:
             raise ConfigError(must("--samples", args.samples, "an integer >= 1"))
         if not args.vary:
             raise ConfigError("--samples: needs at least one --vary section.key=uniform:a:b")
-        points = sweep.sample_points([sweep.parse_vary(v) for v in args.vary], args.samples,
-                                     args.seed)  # fmt: skip
+        points = sweep.sample_points(
+            [sweep.parse_vary(v) for v in args.vary], args.samples, args.seed
+        )
     else:
         points = sweep.grid_points([sweep.parse_grid(g) for g in args.grid])
     cfg = Config.load(args.config, args.overrides)
@@ -426,11 +482,14 @@ def _sweep_points(args, sweep, write) -> int:
     for check in (coarse_step, nose_out_warning):
         found = [m for m in map(check, params_list) if m is not None]
         if found:
-            print(f"sepjax: warning: {len(found)} of {len(points)} points: {found[0]}",
-                  file=sys.stderr)  # fmt: skip
+            print(
+                f"sepjax: warning: {len(found)} of {len(points)} points: {found[0]}",
+                file=sys.stderr,
+            )
     if not write:  # process 0 checks, clears and fills the folder
-        table = sweep.run(cfg, points, args.out, chunk=args.chunk, params_list=params_list,
-                          write=False)  # fmt: skip
+        table = sweep.run(
+            cfg, points, args.out, chunk=args.chunk, params_list=params_list, write=False
+        )
         return _sweep_done(table, args.out, write)
     out = out_dir(args.out, args.force)
     out.mkdir(parents=True, exist_ok=True)
@@ -443,8 +502,9 @@ def _sweep_points(args, sweep, write) -> int:
     if table is not None:  # resume reads base.toml from DIR: keep the table findable
         base["sub"]["normal_coefficient_table"] = str((cfg.base_dir / table).resolve())
     write_text(out / "base.toml", tomli_w.dumps(base))
-    table = sweep.run(cfg, points, out, chunk=args.chunk, plots=not args.no_plots,
-                      params_list=params_list)  # fmt: skip
+    table = sweep.run(
+        cfg, points, out, chunk=args.chunk, plots=not args.no_plots, params_list=params_list
+    )
     return _sweep_done(table, out, write)
 
 
@@ -452,8 +512,11 @@ def _warn_statuses(table):
     bad = Counter(r["status"] for r in table if r["status"] != "ok")
     if bad:
         what = ", ".join(f"{v} {k}" for k, v in sorted(bad.items()))
-        print(f"sepjax: warning: {sum(bad.values())} of {len(table)} runs are not valid "
-              f"separations ({what}; see the status and strikes columns)", file=sys.stderr)  # fmt: skip
+        print(
+            f"sepjax: warning: {sum(bad.values())} of {len(table)} runs are not valid "
+            f"separations ({what}; see the status and strikes columns)",
+            file=sys.stderr,
+        )
 
 
 def _fit_hydro_cmd(args) -> int:
@@ -488,8 +551,10 @@ def _reproduce_cmd(args) -> int:
     for f in r["findings"]:
         print(f"  {f['verdict']:>13s}: {f['claim']}")
     a = r["agreement"]
-    print(f"  Table 3, n = {a['count']}: {a['within_30']} of 6 cells within ±30 % of the paper, "
-          f"{a['within_50']} within ±50 %")  # fmt: skip
+    print(
+        f"  Table 3, n = {a['count']}: {a['within_30']} of 6 cells within ±30 % of the paper, "
+        f"{a['within_50']} within ±50 %"
+    )
     print(f"wrote {out}/ (summary.csv, table3.csv, report.md, figures)")
     return 0
 
@@ -509,8 +574,7 @@ def _calibrate_cmd(args) -> int:
         )
     for c in result["constraints"]:
         g, t = (" ".join(str(v) for v in side.values()) for side in (c["greater"], c["than"]))
-        print(f"  {g} > {t}: "
-              f"{'holds' if c['holds_hard'] else 'does not hold'}")  # fmt: skip
+        print(f"  {g} > {t}: {'holds' if c['holds_hard'] else 'does not hold'}")
     print("  " + ", ".join(f"{k} = {v:.5g}" for k, v in result["params"].items()))
     if result["active_bounds"]:
         print(f"  at a bound: {', '.join(result['active_bounds'])}")
@@ -531,18 +595,26 @@ def _sensitivity_cmd(args) -> int:
     if args.json:
         print(json.dumps(sensitivity.public(r)))
     else:
-        print("elasticities in smooth contact, the three largest of the keys you set "
-              "(derived keys: sensitivity.csv)")  # fmt: skip
+        print(
+            "elasticities in smooth contact, the three largest of the keys you set "
+            "(derived keys: sensitivity.csv)"
+        )
         for m in mx.SCALARS:
             best = ", ".join(f"{k} {e:+.3g}" for k, e in sensitivity.top(r, m, 3))
             print(f"  {m:<22s} {best}")
     for line in sensitivity.smooth_hard_warnings(r):
         print(f"sepjax: warning: {line}", file=sys.stderr)
     if r["status"] != "ok":
-        print(f"sepjax: warning: the smooth-mode run is not a valid separation (status "
-              f"{r['status']}); its derivatives describe a failed launch", file=sys.stderr)  # fmt: skip
-    print(f"wrote {out}/ (sensitivity.csv, sensitivity.json"
-          f"{', tornado plots' if not args.no_plots else ''})", file=sys.stderr if args.json else sys.stdout)  # fmt: skip
+        print(
+            f"sepjax: warning: the smooth-mode run is not a valid separation (status "
+            f"{r['status']}); its derivatives describe a failed launch",
+            file=sys.stderr,
+        )
+    print(
+        f"wrote {out}/ (sensitivity.csv, sensitivity.json"
+        f"{', tornado plots' if not args.no_plots else ''})",
+        file=sys.stderr if args.json else sys.stdout,
+    )
     return 0
 
 

@@ -83,9 +83,15 @@ def _check_type(key: str, kind: str, v):
         if not all(math.isfinite(x) for x in v):
             raise ConfigError(must(key, v, "a list of finite numbers"))
         return [float(x) for x in v]
-    want = {NUM: "a number", INT: "an integer", BOOL: "true or false", STR: "a string",
-            PATH: "a file path (string)", LIST: "a list of numbers",
-            TRIM: "a number or \"trim\""}[kind]  # fmt: skip
+    want = {
+        NUM: "a number",
+        INT: "an integer",
+        BOOL: "true or false",
+        STR: "a string",
+        PATH: "a file path (string)",
+        LIST: "a list of numbers",
+        TRIM: 'a number or "trim"',
+    }[kind]
     raise ConfigError(must(key, v, want))
 
 
@@ -233,10 +239,14 @@ class Config:
             if isinstance(g.get(name), list):
                 g[name] = tuple(g[name])
         return Params(
-            env=Env(**v["env"]), uuv=UUV(**uuv), sub=Sub(**v["sub"]), tube=Tube(**v["tube"]),
-            gaskets=Gaskets(relaxed=relaxed_count, **g), launch=Launch(**v["launch"]),
+            env=Env(**v["env"]),
+            uuv=UUV(**uuv),
+            sub=Sub(**v["sub"]),
+            tube=Tube(**v["tube"]),
+            gaskets=Gaskets(relaxed=relaxed_count, **g),
+            launch=Launch(**v["launch"]),
             sim=Sim(**sim),
-        )  # fmt: skip
+        )
 
 
 def _written(k: Key, v, count: int = 0):
@@ -287,8 +297,11 @@ def parameter_table(*, symbols: bool = False) -> str:
         head = ["key", "symbol", "meaning", "unit", "default", "source"]
         if not symbols:
             head.remove("symbol")
-        lines += [f"#### `[{section}]` — {cls.TITLE}" if symbols else f"### `[{section}]` — {cls.TITLE}",
-                  "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]  # fmt: skip
+        lines += [
+            f"#### `[{section}]` — {cls.TITLE}" if symbols else f"### `[{section}]` — {cls.TITLE}",
+            "| " + " | ".join(head) + " |",
+            "|" + "---|" * len(head),
+        ]
         fields = {f.name: f for f in dataclasses.fields(cls)}
         for name, k in table.items():
             if k.derived:

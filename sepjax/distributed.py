@@ -40,18 +40,22 @@ class Group:
     def __post_init__(self):
         given = [v is not None for v in (self.coordinator, self.num_processes, self.process_id)]
         if any(given) and not all(given):
-            raise ValueError("--coordinator, --num-processes and --process-id: give all three "
-                             "(or --distributed alone, to read them from the cluster)")  # fmt: skip
+            raise ValueError(
+                "--coordinator, --num-processes and --process-id: give all three "
+                "(or --distributed alone, to read them from the cluster)"
+            )
         if self.coordinator is not None:
             host, _, port = self.coordinator.rpartition(":")
             if not host or not port.isdigit() or not 0 < int(port) < 65536:
-                raise ValueError(f"--coordinator {self.coordinator!r}: must be HOST:PORT "
-                                 "with a port in 1..65535")  # fmt: skip
+                raise ValueError(
+                    f"--coordinator {self.coordinator!r}: must be HOST:PORT with a port in 1..65535"
+                )
             if self.num_processes < 1:
                 raise ValueError(f"--num-processes = {self.num_processes}: must be >= 1")
             if not 0 <= self.process_id < self.num_processes:
-                raise ValueError(f"--process-id = {self.process_id}: must be in "
-                                 f"[0, {self.num_processes - 1}]")  # fmt: skip
+                raise ValueError(
+                    f"--process-id = {self.process_id}: must be in [0, {self.num_processes - 1}]"
+                )
 
 
 def start(group: Group, *, timeout: int = TIMEOUT_S, heartbeat: int = HEARTBEAT_S) -> None:
@@ -65,14 +69,19 @@ def start(group: Group, *, timeout: int = TIMEOUT_S, heartbeat: int = HEARTBEAT_
         reach(group.coordinator, timeout)
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     try:
-        jax.distributed.initialize(group.coordinator, group.num_processes, group.process_id,
-                                   initialization_timeout=timeout,
-                                   heartbeat_timeout_seconds=heartbeat)  # fmt: skip
+        jax.distributed.initialize(
+            group.coordinator,
+            group.num_processes,
+            group.process_id,
+            initialization_timeout=timeout,
+            heartbeat_timeout_seconds=heartbeat,
+        )
     except Exception as e:  # JAX raises RuntimeError, ValueError or its own kinds here
         where = group.coordinator or "the cluster's coordinator"
         reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise JoinError(f"could not join the process group at {where} within {timeout} s "
-                        f"({reason})") from None  # fmt: skip
+        raise JoinError(
+            f"could not join the process group at {where} within {timeout} s ({reason})"
+        ) from None
 
 
 def reach(coordinator: str, timeout: float) -> None:
@@ -86,8 +95,10 @@ def reach(coordinator: str, timeout: float) -> None:
             return
         except OSError as e:
             if time.monotonic() >= deadline:
-                raise JoinError(f"could not join the process group at {coordinator} within "
-                                f"{timeout} s (nothing answers there: {e.strerror or e})") from None  # fmt: skip
+                raise JoinError(
+                    f"could not join the process group at {coordinator} within "
+                    f"{timeout} s (nothing answers there: {e.strerror or e})"
+                ) from None
             time.sleep(0.25)
 
 

@@ -167,8 +167,9 @@ def free_field(t, y, args, inter=None):
     params, switches = args
     q, qd = positions(y), velocities(y)
     uuv_force, uuv_moment = uuv_external(q, qd, params)
-    qdd, _ = stage23_accelerations(q, qd, params, switches, params.sim.smooth, uuv_force,
-                                   uuv_moment, inter)  # fmt: skip
+    qdd, _ = stage23_accelerations(
+        q, qd, params, switches, params.sim.smooth, uuv_force, uuv_moment, inter
+    )
     return jnp.concatenate([qd, qdd])
 
 

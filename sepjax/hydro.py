@@ -36,16 +36,21 @@ def read_table(path, columns) -> dict[str, np.ndarray]:
         text = path.read_text()
     except FileNotFoundError:
         raise TableError(f"{path}: no such table") from None
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines())
-             if ln.strip() and not ln.lstrip().startswith("#")]  # fmt: skip
+    lines = [
+        (i + 1, ln)
+        for i, ln in enumerate(text.splitlines())
+        if ln.strip() and not ln.lstrip().startswith("#")
+    ]
     if not lines:
         raise TableError(f"{path}: empty table (need a header row with {', '.join(columns)})")
     header_line, header = lines[0][0], next(csv.reader([lines[0][1]]))
     header = [h.strip() for h in header]
     missing = [c for c in columns if c not in header]
     if missing:
-        raise TableError(f"{path}, row {header_line} (header): missing column(s) {', '.join(missing)}; "
-                         f"found {', '.join(header)}")  # fmt: skip
+        raise TableError(
+            f"{path}, row {header_line} (header): missing column(s) {', '.join(missing)}; "
+            f"found {', '.join(header)}"
+        )
     idx = [header.index(c) for c in columns]
     out = {c: [] for c in columns}
     for row_no, ln in lines[1:]:
@@ -76,8 +81,10 @@ def fit(path, degree: int = 3) -> dict:
     t = read_table(path, UUV_COLUMNS)
     n = len(t["alpha_deg"])
     if n < degree + 1:
-        raise TableError(f"{path}, row {n + 1}: only {n} data rows; a degree-{degree} fit needs "
-                         f"at least {degree + 1}")  # fmt: skip
+        raise TableError(
+            f"{path}, row {n + 1}: only {n} data rows; a degree-{degree} fit needs "
+            f"at least {degree + 1}"
+        )
     a = np.radians(t["alpha_deg"])
     out, rms = {}, {}
     for c in ("cl", "cd", "cm"):
@@ -142,8 +149,12 @@ class CnTable:
         h = a[k + 1] - a[k]
         t = (x - a[k]) / h
         t2, t3 = t * t, t * t * t
-        return ((2 * t3 - 3 * t2 + 1) * y[k] + (t3 - 2 * t2 + t) * h * m[k]
-                + (-2 * t3 + 3 * t2) * y[k + 1] + (t3 - t2) * h * m[k + 1])  # fmt: skip
+        return (
+            (2 * t3 - 3 * t2 + 1) * y[k]
+            + (t3 - 2 * t2 + t) * h * m[k]
+            + (-2 * t3 + 3 * t2) * y[k + 1]
+            + (t3 - t2) * h * m[k + 1]
+        )
 
 
 def default_law_table(crossflow_cd: float, step_deg: float = 1.0) -> tuple[np.ndarray, np.ndarray]:

@@ -182,8 +182,15 @@ def _sample(carry: Carry, params):
     t = carry.k * params.sim.dt
     sw = switches_at(carry.k, carry.y, carry.latched, params)
     aux = _contact(carry.y, (params, sw))[3]
-    return (t, carry.y, mx.stage_label(sw), aux.comp_left, aux.comp_right,
-            jnp.sum(aux.force_left), jnp.sum(aux.force_right))  # fmt: skip
+    return (
+        t,
+        carry.y,
+        mx.stage_label(sw),
+        aux.comp_left,
+        aux.comp_right,
+        jnp.sum(aux.force_left),
+        jnp.sum(aux.force_right),
+    )
 
 
 def _start(params, y0) -> Carry:
@@ -194,8 +201,11 @@ def _start(params, y0) -> Carry:
     # mode differentiates, each leaf's tangent is then nonzero from the start, so
     # the scans' JVP finds its fixed point of nonzero tangents in one trace of the
     # body instead of one per dependency hop through the carry.
-    floats = [a for a in jax.tree_util.tree_leaves(params)
-              if jnp.issubdtype(jnp.result_type(a), jnp.floating)]  # fmt: skip
+    floats = [
+        a
+        for a in jax.tree_util.tree_leaves(params)
+        if jnp.issubdtype(jnp.result_type(a), jnp.floating)
+    ]
     zero = 0.0 * sum(jnp.sum(a) for a in floats)
 
     def typed(a):
@@ -257,8 +267,13 @@ def rollout(
     """
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
-    carry, samples = _advance(_start(params, y0), params, temperature,
-                              params.sim.n_steps // params.sim.save_every, Form(branch, unroll))  # fmt: skip
+    carry, samples = _advance(
+        _start(params, y0),
+        params,
+        temperature,
+        params.sim.n_steps // params.sim.save_every,
+        Form(branch, unroll),
+    )
     return _finish(carry, samples, params, temperature)
 
 

@@ -15,8 +15,14 @@ import dataclasses
 import numpy as np
 
 NUM, INT, BOOL, STR, LIST, TRIM, PATH = (
-    "number", "integer", "boolean", "string", "list", "trim", "path",
-)  # fmt: skip
+    "number",
+    "integer",
+    "boolean",
+    "string",
+    "list",
+    "trim",
+    "path",
+)
 
 
 def show(value) -> str:
@@ -136,8 +142,12 @@ def validate_fields(obj, section: str) -> None:
             continue
         if k.kind == LIST:
             if k.length is not None:
-                check(where, a, a.ndim >= 1 and a.shape[-1] == k.length,
-                      f"a list of {k.length} numbers: {k.doc}")  # fmt: skip
+                check(
+                    where,
+                    a,
+                    a.ndim >= 1 and a.shape[-1] == k.length,
+                    f"a list of {k.length} numbers: {k.doc}",
+                )
             else:
                 check(where, a, a.ndim >= 1 and a.shape[-1] >= 1, "a non-empty list of numbers")
         check(where, a, bool(np.all(np.isfinite(a))), "a finite number")

@@ -130,13 +130,34 @@ def init(params, y0) -> Acc:
     z = jnp.zeros(())
     nan = jnp.full((), NAN)
     m = Metrics(
-        pitch_sub=z, pitch_uuv=z, peak_load=z, peak_gasket_force=z, load_fluctuation=z,
-        max_comp_left=jnp.zeros(n), max_comp_right=jnp.zeros(n), min_clearance=jnp.full((), jnp.inf),
-        exit_time=nan, exit_speed=nan, wall_time=nan, wall_side=z - 1, wall_gasket=z - 1, wall_x=nan,
-        lip_time=nan, lip_side=z - 1, bottom_time=nan, return_time=nan, nonfinite_time=nan,
-        last_finite_time=z, last_finite_state=y0, last_finite_stage=z + 1,
-        soft_pitch=nan, soft_load=nan, stage2_duration=z, vibration_left=nan, vibration_right=nan,
-    )  # fmt: skip
+        pitch_sub=z,
+        pitch_uuv=z,
+        peak_load=z,
+        peak_gasket_force=z,
+        load_fluctuation=z,
+        max_comp_left=jnp.zeros(n),
+        max_comp_right=jnp.zeros(n),
+        min_clearance=jnp.full((), jnp.inf),
+        exit_time=nan,
+        exit_speed=nan,
+        wall_time=nan,
+        wall_side=z - 1,
+        wall_gasket=z - 1,
+        wall_x=nan,
+        lip_time=nan,
+        lip_side=z - 1,
+        bottom_time=nan,
+        return_time=nan,
+        nonfinite_time=nan,
+        last_finite_time=z,
+        last_finite_state=y0,
+        last_finite_stage=z + 1,
+        soft_pitch=nan,
+        soft_load=nan,
+        stage2_duration=z,
+        vibration_left=nan,
+        vibration_right=nan,
+    )
     return Acc(m, nan, nan, nan, z - jnp.inf, z - jnp.inf, jnp.zeros((2, 2)), jnp.zeros(2))
 
 
@@ -221,11 +242,17 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
         peak_load=smax(m.peak_load, load),
         peak_gasket_force=smax(m.peak_gasket_force, single),
         load_fluctuation=m.load_fluctuation + fluct_step,
-        max_comp_left=jnp.where(in_tube, jnp.maximum(m.max_comp_left, aux.comp_left), m.max_comp_left),
-        max_comp_right=jnp.where(in_tube, jnp.maximum(m.max_comp_right, aux.comp_right), m.max_comp_right),
+        max_comp_left=jnp.where(
+            in_tube, jnp.maximum(m.max_comp_left, aux.comp_left), m.max_comp_left
+        ),
+        max_comp_right=jnp.where(
+            in_tube, jnp.maximum(m.max_comp_right, aux.comp_right), m.max_comp_right
+        ),
         min_clearance=jnp.where(stage2, jnp.minimum(m.min_clearance, clearance), m.min_clearance),
         exit_time=jnp.where(exits, t - params.sim.dt * (1 - frac), m.exit_time),
-        exit_speed=jnp.where(exits, acc.prev_tail_speed + frac * (tail_speed - acc.prev_tail_speed), m.exit_speed),
+        exit_speed=jnp.where(
+            exits, acc.prev_tail_speed + frac * (tail_speed - acc.prev_tail_speed), m.exit_speed
+        ),
         wall_time=jnp.where(wall_now, t, m.wall_time),
         wall_side=jnp.where(wall_now, jnp.where(wall_l, 0, 1), m.wall_side),
         wall_gasket=jnp.where(wall_now, wall_index, m.wall_gasket),
@@ -239,7 +266,7 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
         last_finite_state=jnp.where(finite, y, m.last_finite_state),
         last_finite_stage=jnp.where(finite, stage_label(switches), m.last_finite_stage),
         stage2_duration=m.stage2_duration + jnp.where(stage2, params.sim.dt, 0.0),
-    )  # fmt: skip
+    )
     prev_fr = jnp.where(stage2, f_r, acc.prev_force_right)
     tau_p, tau_f = temperature
     log_dt = jnp.log(params.sim.dt)
@@ -310,20 +337,53 @@ def strikes(m: Metrics, params) -> list[dict]:
         what = "the sub-vehicle touches the tube wall"
         if i >= 0:
             what += f" (gasket {i + 1} is compressed past its natural length)"
-        out.append({"kind": "wall", "time_s": float(m.wall_time), "side": SIDES[int(m.wall_side)],
-                    "gasket": i + 1 if i >= 0 else None, "x_m": float(m.wall_x), "what": what})  # fmt: skip
+        out.append(
+            {
+                "kind": "wall",
+                "time_s": float(m.wall_time),
+                "side": SIDES[int(m.wall_side)],
+                "gasket": i + 1 if i >= 0 else None,
+                "x_m": float(m.wall_x),
+                "what": what,
+            }
+        )
     if np.isfinite(m.lip_time):
-        out.append({"kind": "lip", "time_s": float(m.lip_time), "side": SIDES[int(m.lip_side)],
-                    "x_m": float(params.tube.length), "what": "the sub-vehicle touches the tube lip"})  # fmt: skip
+        out.append(
+            {
+                "kind": "lip",
+                "time_s": float(m.lip_time),
+                "side": SIDES[int(m.lip_side)],
+                "x_m": float(params.tube.length),
+                "what": "the sub-vehicle touches the tube lip",
+            }
+        )
     if np.isfinite(m.bottom_time):
-        out.append({"kind": "bottom", "time_s": float(m.bottom_time), "x_m": 0.0,
-                    "what": "the tail reaches the tube bottom before the exit"})  # fmt: skip
+        out.append(
+            {
+                "kind": "bottom",
+                "time_s": float(m.bottom_time),
+                "x_m": 0.0,
+                "what": "the tail reaches the tube bottom before the exit",
+            }
+        )
     if np.isfinite(m.return_time):
-        out.append({"kind": "return", "time_s": float(m.return_time), "x_m": float(params.tube.length),
-                    "what": "the sub-vehicle comes back through the exit plane"})  # fmt: skip
+        out.append(
+            {
+                "kind": "return",
+                "time_s": float(m.return_time),
+                "x_m": float(params.tube.length),
+                "what": "the sub-vehicle comes back through the exit plane",
+            }
+        )
     if not np.isfinite(m.exit_time):
-        out.append({"kind": "no_exit", "time_s": None, "x_m": None,
-                    "what": "the sub-vehicle never leaves the tube within sim.duration"})  # fmt: skip
+        out.append(
+            {
+                "kind": "no_exit",
+                "time_s": None,
+                "x_m": None,
+                "what": "the sub-vehicle never leaves the tube within sim.duration",
+            }
+        )
     return out
 
 

@@ -31,15 +31,22 @@ def compression_limits(ax, params):
 
 def _runs(res, i):
     tr = res.trajectory
-    return (np.asarray(tr.t[i]), np.asarray(tr.y[i]), np.asarray(tr.stage[i]),
-            np.asarray(tr.compression_left[i]), np.asarray(tr.compression_right[i]),
-            np.asarray(tr.force_left[i]), np.asarray(tr.force_right[i]))  # fmt: skip
+    return (
+        np.asarray(tr.t[i]),
+        np.asarray(tr.y[i]),
+        np.asarray(tr.stage[i]),
+        np.asarray(tr.compression_left[i]),
+        np.asarray(tr.compression_right[i]),
+        np.asarray(tr.force_left[i]),
+        np.asarray(tr.force_right[i]),
+    )
 
 
 def fig8(out: Path, res, params, cases, idx):
     """Each gasket's compression against the sub-vehicle's relative displacement."""
-    fig, axs = plt.subplots(2, len(idx), figsize=(4.4 * len(idx) + 1, 6.5), sharey="row",
-                            layout="constrained")  # fmt: skip
+    fig, axs = plt.subplots(
+        2, len(idx), figsize=(4.4 * len(idx) + 1, 6.5), sharey="row", layout="constrained"
+    )
     n_max = max(int(cases[i][1]) for i in idx)
     colours = gasket_colours(fig, axs, n_max)
     for col, i in enumerate(idx):
@@ -68,8 +75,9 @@ def forces(out: Path, res, cases, idx, name):
         inside = st == 2
         axs[0].plot(t[inside], fl[inside] / 1e3, label=_label(cases[i]))
         axs[1].plot(t[inside], fr[inside] / 1e3, label=_label(cases[i]))
-    _finish_pair(fig, axs, ("combined left F_L", "combined right F_R"), "t [s]", "force [kN]",
-                 out / name)  # fmt: skip
+    _finish_pair(
+        fig, axs, ("combined left F_L", "combined right F_R"), "t [s]", "force [kN]", out / name
+    )
 
 
 def fig14(out: Path, res, params, cases, idx):
@@ -89,8 +97,13 @@ def fig14(out: Path, res, params, cases, idx):
             )
             # the legend's RMS is the run's metric, taken at every RK4 step
             rms = float((res.metrics.vibration_left, res.metrics.vibration_right)[col][i])
-            axs[1, col].plot(t[inside], high[inside] / 1e3, lw=0.7, color=line.get_color(),
-                             label=f"{_label(cases[i])}: vibration load {rms:.3g} N")  # fmt: skip
+            axs[1, col].plot(
+                t[inside],
+                high[inside] / 1e3,
+                lw=0.7,
+                color=line.get_color(),
+                label=f"{_label(cases[i])}: vibration load {rms:.3g} N",
+            )
     for col, side in enumerate(("left F_L", "right F_R")):
         axs[0, col].set_title(f"combined {side} (dashed: its trend)")
         axs[1, col].set_title(
@@ -170,27 +183,60 @@ def fig12(out: Path, res, params, cases, idx):
     for ax in axs:
         compression_limits(ax, params[idx[0]])
     titles = ("maximum compression, left gaskets", "maximum compression, right gaskets")
-    _finish_pair(fig, axs, titles, "γ_G = gasket position / L_la", "maximum compression [mm]",
-                 out / "fig12_max_compression.png")  # fmt: skip
+    _finish_pair(
+        fig,
+        axs,
+        titles,
+        "γ_G = gasket position / L_la",
+        "maximum compression [mm]",
+        out / "fig12_max_compression.png",
+    )
     return fig
 
 
-SUB = (["x_s", "y_s", "eta2", "xd_s", "yd_s", "w2"], ["x_s [m]", "y_s [mm]", "η2 [deg]", "ẋ_s [m/s]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
-       [1, 1e3, np.degrees(1), 1, 1e3, np.degrees(1)])  # fmt: skip
-UUV = (["x_u", "y_u", "eta1", "xd_u", "yd_u", "w1"], ["x_u [m]", "y_u [m]", "η1 [deg]", "ẋ_u [m/s]", "ẏ_u [m/s]", "η̇1 [deg/s]"],
-       [1, 1, np.degrees(1), 1, 1, np.degrees(1)])  # fmt: skip
-LATERAL = (["y_s", "eta2", "yd_s", "w2"], ["y_s [mm]", "η2 [deg]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
-           [1e3, np.degrees(1), 1e3, np.degrees(1)])  # fmt: skip
+SUB = (
+    ["x_s", "y_s", "eta2", "xd_s", "yd_s", "w2"],
+    ["x_s [m]", "y_s [mm]", "η2 [deg]", "ẋ_s [m/s]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
+    [1, 1e3, np.degrees(1), 1, 1e3, np.degrees(1)],
+)
+UUV = (
+    ["x_u", "y_u", "eta1", "xd_u", "yd_u", "w1"],
+    ["x_u [m]", "y_u [m]", "η1 [deg]", "ẋ_u [m/s]", "ẏ_u [m/s]", "η̇1 [deg/s]"],
+    [1, 1, np.degrees(1), 1, 1, np.degrees(1)],
+)
+LATERAL = (
+    ["y_s", "eta2", "yd_s", "w2"],
+    ["y_s [mm]", "η2 [deg]", "ẏ_s [mm/s]", "η̇2 [deg/s]"],
+    [1e3, np.degrees(1), 1e3, np.degrees(1)],
+)
 
 
 def write_all(out: Path, res, params, cases):
     c1, c2 = [0, 1, 2], [3, 4, 5]
     fig8(out, res, params, cases, c1)
     forces(out, res, cases, c1, "fig09_forces.png")
-    motion(out, res, cases, c1, *SUB[:2], "fig10_sub_motion.png", SUB[2], in_tube=True,
-           params=params[0])  # fmt: skip
+    motion(
+        out,
+        res,
+        cases,
+        c1,
+        *SUB[:2],
+        "fig10_sub_motion.png",
+        SUB[2],
+        in_tube=True,
+        params=params[0],
+    )
     motion(out, res, cases, c1, *UUV[:2], "fig11_uuv_motion.png", UUV[2])
     fig12(out, res, params, cases, c2)
-    motion(out, res, cases, c2, *LATERAL[:2], "fig13_sub_lateral.png", LATERAL[2], in_tube=True,
-           params=params[3])  # fmt: skip
+    motion(
+        out,
+        res,
+        cases,
+        c2,
+        *LATERAL[:2],
+        "fig13_sub_lateral.png",
+        LATERAL[2],
+        in_tube=True,
+        params=params[3],
+    )
     fig14(out, res, params, cases, c2)

@@ -76,8 +76,14 @@ class Env(_Leaves):
 
     SECTION = "env"
     TITLE = "the water"
-    rho: float = key(1025.0, "kg/m^3", range=NONNEGATIVE, doc="water density",
-                     source="assumed (sea water)", symbol="ρ")  # fmt: skip
+    rho: float = key(
+        1025.0,
+        "kg/m^3",
+        range=NONNEGATIVE,
+        doc="water density",
+        source="assumed (sea water)",
+        symbol="ρ",
+    )
     g: float = key(9.81, "m/s^2", range=NONNEGATIVE, doc="gravity", source="assumed", symbol="g")
 
 
@@ -96,41 +102,113 @@ class UUV(_Leaves):
     mass: float = key(
         5975.0, "kg", range=POSITIVE, doc="mass", source="paper, Table 2", symbol="m_u"
     )
-    inertia: float = key(9497.4, "kg m^2", range=POSITIVE, doc="pitch inertia",
-                         source="paper, Table 2", symbol="J_u")  # fmt: skip
+    inertia: float = key(
+        9497.4, "kg m^2", range=POSITIVE, doc="pitch inertia", source="paper, Table 2", symbol="J_u"
+    )
     volume: float | None = key(
-        None, "m^3", range=NONNEGATIVE, doc="displaced volume", source="assumed",
+        None,
+        "m^3",
+        range=NONNEGATIVE,
+        doc="displaced volume",
+        source="assumed",
         derived="the UUV with its sub-vehicle is neutrally buoyant before the launch, "
-        "(m_u + m_s)/ρ − V_s (flooded tube) or (m_u + m_s)/ρ (dry tube); 0 when ρ = 0", symbol="V_u",
-    )  # fmt: skip
-    ref_area: float = key(1.131, "m^2", range=POSITIVE, doc="reference area of the coefficients",
-                          source="assumed (a 1.2 m × 6 m hull)", symbol="S_u")  # fmt: skip
-    ref_length: float = key(6.0, "m", range=POSITIVE, doc="reference length of the coefficients",
-                            source="assumed (a 1.2 m × 6 m hull)", symbol="l_u")  # fmt: skip
-    speed: float = key(1.238255, "m/s", range=NONNEGATIVE, doc="forward speed U0",
-                       source=CALIBRATED, symbol="[0.7, 1.3] m/s")  # fmt: skip
-    pitch: float = key(math.radians(10.0), "deg", degrees=True, range=Range(-90, 90, True, True),
-                       doc="initial pitch η10", source="paper, Table 2", symbol="η10")  # fmt: skip
-    alpha: float = key(0.0, "deg", kind=TRIM, degrees=True, doc="angle of attack at t = 0",
-                       source="trim", symbol="α0")  # fmt: skip
-    thrust: float = key(0.0, "N", kind=TRIM, doc="engine thrust at t = 0",
-                        source="trim (Table 2's T0 = 40.42 N)", symbol="T")  # fmt: skip
-    elevator_moment: float = key(0.0, "N m", kind=TRIM, doc="elevator moment at t = 0",
-                                 source="trim (Table 2's M_δe0 = 4470.44 N m)", symbol="M_δe")  # fmt: skip
-    cl: tuple = key((0.0, 1.9), kind=LIST, doc="lift coefficient: polynomial in α [rad], "
-                    "lowest power first", source="assumed", symbol="C_L(α)")  # fmt: skip
-    cd: tuple = key((0.04547989, 0.0, 1.5), kind=LIST, doc="drag coefficient: polynomial in α "
-                    "[rad], lowest power first",
-                    source="assumed; cd[0] calibrated (held so that the trim needs Table 2's T0)", symbol="C_D(α)")  # fmt: skip
-    cm: tuple = key((0.0, 1.2), kind=LIST, doc="pitch-moment coefficient: polynomial in α [rad], "
-                    "lowest power first", source="assumed", symbol="C_M(α)")  # fmt: skip
-    cmq: float = key(-0.1, doc="pitch damping coefficient, M_q = ½ ρ V S l² C_mq q",
-                     source=CALIBRATED, symbol="[−1.0, −0.1]")  # fmt: skip
+        "(m_u + m_s)/ρ − V_s (flooded tube) or (m_u + m_s)/ρ (dry tube); 0 when ρ = 0",
+        symbol="V_u",
+    )
+    ref_area: float = key(
+        1.131,
+        "m^2",
+        range=POSITIVE,
+        doc="reference area of the coefficients",
+        source="assumed (a 1.2 m × 6 m hull)",
+        symbol="S_u",
+    )
+    ref_length: float = key(
+        6.0,
+        "m",
+        range=POSITIVE,
+        doc="reference length of the coefficients",
+        source="assumed (a 1.2 m × 6 m hull)",
+        symbol="l_u",
+    )
+    speed: float = key(
+        1.238255,
+        "m/s",
+        range=NONNEGATIVE,
+        doc="forward speed U0",
+        source=CALIBRATED,
+        symbol="[0.7, 1.3] m/s",
+    )
+    pitch: float = key(
+        math.radians(10.0),
+        "deg",
+        degrees=True,
+        range=Range(-90, 90, True, True),
+        doc="initial pitch η10",
+        source="paper, Table 2",
+        symbol="η10",
+    )
+    alpha: float = key(
+        0.0,
+        "deg",
+        kind=TRIM,
+        degrees=True,
+        doc="angle of attack at t = 0",
+        source="trim",
+        symbol="α0",
+    )
+    thrust: float = key(
+        0.0,
+        "N",
+        kind=TRIM,
+        doc="engine thrust at t = 0",
+        source="trim (Table 2's T0 = 40.42 N)",
+        symbol="T",
+    )
+    elevator_moment: float = key(
+        0.0,
+        "N m",
+        kind=TRIM,
+        doc="elevator moment at t = 0",
+        source="trim (Table 2's M_δe0 = 4470.44 N m)",
+        symbol="M_δe",
+    )
+    cl: tuple = key(
+        (0.0, 1.9),
+        kind=LIST,
+        doc="lift coefficient: polynomial in α [rad], lowest power first",
+        source="assumed",
+        symbol="C_L(α)",
+    )
+    cd: tuple = key(
+        (0.04547989, 0.0, 1.5),
+        kind=LIST,
+        doc="drag coefficient: polynomial in α [rad], lowest power first",
+        source="assumed; cd[0] calibrated (held so that the trim needs Table 2's T0)",
+        symbol="C_D(α)",
+    )
+    cm: tuple = key(
+        (0.0, 1.2),
+        kind=LIST,
+        doc="pitch-moment coefficient: polynomial in α [rad], lowest power first",
+        source="assumed",
+        symbol="C_M(α)",
+    )
+    cmq: float = key(
+        -0.1,
+        doc="pitch damping coefficient, M_q = ½ ρ V S l² C_mq q",
+        source=CALIBRATED,
+        symbol="[−1.0, −0.1]",
+    )
     added_mass: tuple = key(
-        (360.0, 3500.0, 22900.0), kind=LIST, length=3, range=NONNEGATIVE,
+        (360.0, 3500.0, 22900.0),
+        kind=LIST,
+        length=3,
+        range=NONNEGATIVE,
         doc="[X_udot, Z_wdot, M_qdot] [kg, kg, kg m^2], the water carried along by the hull",
-        source="X_u̇ assumed (slender-hull estimate); Z_ẇ, M_q̇ " + CALIBRATED, symbol="(X_u̇, Z_ẇ, M_q̇)",
-    )  # fmt: skip
+        source="X_u̇ assumed (slender-hull estimate); Z_ẇ, M_q̇ " + CALIBRATED,
+        symbol="(X_u̇, Z_ẇ, M_q̇)",
+    )
 
 
 @pytree_dataclass
@@ -146,39 +224,79 @@ class Sub(_Leaves):
     mass: float = key(
         1195.0, "kg", range=POSITIVE, doc="mass", source="paper, Table 2", symbol="m_s"
     )
-    inertia: float = key(2050.0, "kg m^2", range=POSITIVE, doc="pitch inertia",
-                         source="paper, Table 2", symbol="J_s")  # fmt: skip
+    inertia: float = key(
+        2050.0, "kg m^2", range=POSITIVE, doc="pitch inertia", source="paper, Table 2", symbol="J_s"
+    )
     radius: float = key(
         0.304642, "m", range=POSITIVE, doc="radius R_s", source=CALIBRATED, symbol="[0.25, 0.33] m"
     )
-    tail_length: float = key(0.8866, "m", range=POSITIVE, doc="centroid to tail; the tail sits "
-                             "on the tube bottom before launch",
-                             source="paper (Table 2's x_s0)", symbol="l_s1")  # fmt: skip
+    tail_length: float = key(
+        0.8866,
+        "m",
+        range=POSITIVE,
+        doc="centroid to tail; the tail sits on the tube bottom before launch",
+        source="paper (Table 2's x_s0)",
+        symbol="l_s1",
+    )
     head_length: float = key(
         1.94, "m", range=POSITIVE, doc="centroid to head", source=CALIBRATED, symbol="[1.94, 3.0] m"
     )
-    crossflow_cd: float = key(1.2, range=NONNEGATIVE, doc="cross-flow drag coefficient η·C_dc "
-                              "of the exposed length", source=CALIBRATED, symbol="[0.6, 1.2]")  # fmt: skip
-    axial_cd: float = key(0.3, range=NONNEGATIVE, doc="nose drag coefficient on π R_s²",
-                          source="assumed", symbol="C_dx")  # fmt: skip
-    nose_lift_slope: float = key(2.4, "1/rad", range=NONNEGATIVE, doc="C_Nα of the "
-                                 "potential-flow nose lift on π R_s²; slender-body theory gives 2",
-                                 source=CALIBRATED, symbol="[1.6, 2.4] /rad")  # fmt: skip
-    fin_area: float = key(0.0, "m^2", range=NONNEGATIVE, doc="fin planform area at the tail, "
-                          "acting once the tail is out",
-                          source="assumed (the paper states no fins)", symbol="S_f")  # fmt: skip
-    fin_lift_slope: float = key(3.0, "1/rad", range=NONNEGATIVE, doc="fin lift slope",
-                                source="assumed (the paper states no fins)", symbol="C_Lα,f")  # fmt: skip
+    crossflow_cd: float = key(
+        1.2,
+        range=NONNEGATIVE,
+        doc="cross-flow drag coefficient η·C_dc of the exposed length",
+        source=CALIBRATED,
+        symbol="[0.6, 1.2]",
+    )
+    axial_cd: float = key(
+        0.3,
+        range=NONNEGATIVE,
+        doc="nose drag coefficient on π R_s²",
+        source="assumed",
+        symbol="C_dx",
+    )
+    nose_lift_slope: float = key(
+        2.4,
+        "1/rad",
+        range=NONNEGATIVE,
+        doc="C_Nα of the potential-flow nose lift on π R_s²; slender-body theory gives 2",
+        source=CALIBRATED,
+        symbol="[1.6, 2.4] /rad",
+    )
+    fin_area: float = key(
+        0.0,
+        "m^2",
+        range=NONNEGATIVE,
+        doc="fin planform area at the tail, acting once the tail is out",
+        source="assumed (the paper states no fins)",
+        symbol="S_f",
+    )
+    fin_lift_slope: float = key(
+        3.0,
+        "1/rad",
+        range=NONNEGATIVE,
+        doc="fin lift slope",
+        source="assumed (the paper states no fins)",
+        symbol="C_Lα,f",
+    )
     cn_table: object = key(None, kind=PATH, config=False, doc="a hydro.CnTable, or None")
-    added_mass: bool = key(True, kind=BOOL, static=True, doc="lateral added mass ρ π R_s² per "
-                           "unit exposed length", source="assumed")  # fmt: skip
+    added_mass: bool = key(
+        True,
+        kind=BOOL,
+        static=True,
+        doc="lateral added mass ρ π R_s² per unit exposed length",
+        source="assumed",
+    )
 
     # Config keys that are not fields: how they map is written in config.py.
     EXTRA_KEYS = {
         "normal_coefficient_table": Key(
-            PATH, doc="CSV of c_n(α) (columns `alpha_deg`, `cn`) replacing the cross-flow "
-            "term; relative to the config file", source="—"),
-    }  # fmt: skip
+            PATH,
+            doc="CSV of c_n(α) (columns `alpha_deg`, `cn`) replacing the cross-flow "
+            "term; relative to the config file",
+            source="—",
+        ),
+    }
 
     @property
     def normal_coefficient_table(self):
@@ -197,18 +315,42 @@ class Tube(_Leaves):
 
     SECTION = "tube"
     TITLE = "the launch tube, fixed in the UUV"
-    x: float = key(1.1652655, "m", doc="bottom centre, forward in the UUV frame",
-                   source="calibrated (held so that the trim needs Table 2's M_δe0)", symbol="held")  # fmt: skip
+    x: float = key(
+        1.1652655,
+        "m",
+        doc="bottom centre, forward in the UUV frame",
+        source="calibrated (held so that the trim needs Table 2's M_δe0)",
+        symbol="held",
+    )
     y: float = key(
         -0.5, "m", doc="bottom centre, up in the UUV frame", source="assumed", symbol="y_la"
     )
-    radius: float = key(0.324642, "m", range=POSITIVE, doc="R_la; must exceed sub.radius",
-                        source="assumed: sub.radius + 20 mm", symbol="R_la")  # fmt: skip
-    length: float | None = key(None, "m", range=POSITIVE, doc="L_la", source="assumed",
-                               derived="tail_length + head_length (nose flush with the exit)", symbol="L_la")  # fmt: skip
-    flooded: bool = key(True, kind=BOOL, static=True, doc="water in the tube: the sub-vehicle is "
-                        "buoyant on its whole volume; false gives buoyancy on the exposed length "
-                        "only (the paper's eq. 45)", source="assumed")  # fmt: skip
+    radius: float = key(
+        0.324642,
+        "m",
+        range=POSITIVE,
+        doc="R_la; must exceed sub.radius",
+        source="assumed: sub.radius + 20 mm",
+        symbol="R_la",
+    )
+    length: float | None = key(
+        None,
+        "m",
+        range=POSITIVE,
+        doc="L_la",
+        source="assumed",
+        derived="tail_length + head_length (nose flush with the exit)",
+        symbol="L_la",
+    )
+    flooded: bool = key(
+        True,
+        kind=BOOL,
+        static=True,
+        doc="water in the tube: the sub-vehicle is "
+        "buoyant on its whole volume; false gives buoyancy on the exposed length "
+        "only (the paper's eq. 45)",
+        source="assumed",
+    )
 
 
 PER_GASKET = ("stiffness", "stiffness_right", "positions")  # Key(per_gasket=True) in Gaskets
@@ -255,43 +397,104 @@ class Gaskets(_Leaves):
 
     SECTION = "gaskets"
     TITLE = "identical gaskets on both walls at x_i = first + (i − 1)·spacing"
-    stiffness: float = key(5.0e5, "N/m", range=POSITIVE, per_gasket=True, doc="k_e: one number "
-                           "for every gasket, or a list of one per gasket (bottom first; the "
-                           "left wall's where `stiffness_right` is given)", source="paper, §4.2",
-                           symbol="k_e")  # fmt: skip
-    stiffness_right: float | None = key(None, "N/m", range=POSITIVE, per_gasket=True,
-                                        doc="the right wall's k_e, a number or a list of one "
-                                        "per gasket, where it differs from the left's",
-                                        source="—", symbol="k_eR")  # fmt: skip
-    positions: float | None = key(None, "m", range=NONNEGATIVE, per_gasket=True, doc="a list of "
-                                  "one height above the tube bottom per gasket, increasing; "
-                                  "replaces `first` and `spacing`", source="—", symbol="x_i")  # fmt: skip
-    count: float = key(20.0, kind=INT, range=Range(2.0), doc="n, an integer",
-                       source="paper, §4.2", symbol="n")  # fmt: skip
-    first: float = key(0.1, "m", range=NONNEGATIVE, doc="height of the first gasket above the "
-                       "tube bottom", source="assumed", symbol="x_1")  # fmt: skip
-    spacing: float | None = key(None, "m", range=POSITIVE, doc="Δl; every gasket must sit inside "
-                                "the tube", source="paper (evenly spread, §4.3)",
-                                derived="(length − 2·first)/(count − 1)", symbol="Δl")  # fmt: skip
-    preload: float = key(0.0005, "m", range=NONNEGATIVE, doc="initial compression δ0; natural "
-                         "length = tube.radius − sub.radius + preload",
-                         source="paper, §4.2", symbol="δ0")  # fmt: skip
-    count_width: float = key(0.25, range=POSITIVE, config=False,
-                             doc="width of the relaxed count's slot weights")  # fmt: skip
-    max_count: int | None = key(None, kind=INT, static=True, doc="gasket slots the program is "
-                                "built for; larger pads a layout, so one compiled program serves "
-                                "several counts", source="—", symbol="N_max",
-                                derived="⌈count⌉, exactly the layout's gaskets (a batch over "
-                                "counts: the largest; the optimiser: at least 40)")  # fmt: skip
-    relaxed: bool = key(False, kind=BOOL, static=True, config=False,
-                        doc="smooth slot weights for a fractional count")  # fmt: skip
+    stiffness: float = key(
+        5.0e5,
+        "N/m",
+        range=POSITIVE,
+        per_gasket=True,
+        doc="k_e: one number "
+        "for every gasket, or a list of one per gasket (bottom first; the "
+        "left wall's where `stiffness_right` is given)",
+        source="paper, §4.2",
+        symbol="k_e",
+    )
+    stiffness_right: float | None = key(
+        None,
+        "N/m",
+        range=POSITIVE,
+        per_gasket=True,
+        doc="the right wall's k_e, a number or a list of one "
+        "per gasket, where it differs from the left's",
+        source="—",
+        symbol="k_eR",
+    )
+    positions: float | None = key(
+        None,
+        "m",
+        range=NONNEGATIVE,
+        per_gasket=True,
+        doc="a list of "
+        "one height above the tube bottom per gasket, increasing; "
+        "replaces `first` and `spacing`",
+        source="—",
+        symbol="x_i",
+    )
+    count: float = key(
+        20.0, kind=INT, range=Range(2.0), doc="n, an integer", source="paper, §4.2", symbol="n"
+    )
+    first: float = key(
+        0.1,
+        "m",
+        range=NONNEGATIVE,
+        doc="height of the first gasket above the tube bottom",
+        source="assumed",
+        symbol="x_1",
+    )
+    spacing: float | None = key(
+        None,
+        "m",
+        range=POSITIVE,
+        doc="Δl; every gasket must sit inside the tube",
+        source="paper (evenly spread, §4.3)",
+        derived="(length − 2·first)/(count − 1)",
+        symbol="Δl",
+    )
+    preload: float = key(
+        0.0005,
+        "m",
+        range=NONNEGATIVE,
+        doc="initial compression δ0; natural length = tube.radius − sub.radius + preload",
+        source="paper, §4.2",
+        symbol="δ0",
+    )
+    count_width: float = key(
+        0.25, range=POSITIVE, config=False, doc="width of the relaxed count's slot weights"
+    )
+    max_count: int | None = key(
+        None,
+        kind=INT,
+        static=True,
+        doc="gasket slots the program is "
+        "built for; larger pads a layout, so one compiled program serves "
+        "several counts",
+        source="—",
+        symbol="N_max",
+        derived="⌈count⌉, exactly the layout's gaskets (a batch over "
+        "counts: the largest; the optimiser: at least 40)",
+    )
+    relaxed: bool = key(
+        False,
+        kind=BOOL,
+        static=True,
+        config=False,
+        doc="smooth slot weights for a fractional count",
+    )
 
     def __post_init__(self):
         if self.max_count is None:
-            check("gaskets.max_count", None, not self.relaxed, "given with a relaxed count "
-                  "(its weights reach past ⌈count⌉; the optimiser pads to 40)")  # fmt: skip
-            check("gaskets.count", self.count, _is_concrete(self.count),
-                  "a concrete value where gaskets.max_count is derived from it")  # fmt: skip
+            check(
+                "gaskets.max_count",
+                None,
+                not self.relaxed,
+                "given with a relaxed count "
+                "(its weights reach past ⌈count⌉; the optimiser pads to 40)",
+            )
+            check(
+                "gaskets.count",
+                self.count,
+                _is_concrete(self.count),
+                "a concrete value where gaskets.max_count is derived from it",
+            )
             object.__setattr__(self, "max_count", exact_slots(self.count))
         for name in PER_GASKET:
             v = getattr(self, name)
@@ -300,25 +503,41 @@ class Gaskets(_Leaves):
             a = np.asarray(v, np.float64)
             n = int(round(float(np.max(self.count))))
             if a.size != self.max_count:  # a layout's own list, padded to the slots
-                check(f"gaskets.{name}", a, a.size == n,
-                      f"a number or a list of gaskets.count = {n} values, one per gasket")  # fmt: skip
+                check(
+                    f"gaskets.{name}",
+                    a,
+                    a.size == n,
+                    f"a number or a list of gaskets.count = {n} values, one per gasket",
+                )
                 a = np.concatenate([a, np.full(self.max_count - n, a[-1])])
             object.__setattr__(self, name, a)
         super().__post_init__()
 
     def checks(self):
-        check("gaskets.max_count", self.max_count,
-              isinstance(self.max_count, int) and self.max_count >= 2, "an integer >= 2")  # fmt: skip
+        check(
+            "gaskets.max_count",
+            self.max_count,
+            isinstance(self.max_count, int) and self.max_count >= 2,
+            "an integer >= 2",
+        )
         n = self.count
-        check("gaskets.count", n, bool(np.all(n <= self.max_count)),
-              f"<= gaskets.max_count = {self.max_count}")  # fmt: skip
+        check(
+            "gaskets.count",
+            n,
+            bool(np.all(n <= self.max_count)),
+            f"<= gaskets.max_count = {self.max_count}",
+        )
         if not self.relaxed:
             check("gaskets.count", n, bool(np.all(n == np.round(n))), "an integer")
         if self.positions is not None and np.ndim(self.positions) == 1:
             x = np.asarray(self.positions)[: int(round(float(np.max(n))))]
             for i in np.flatnonzero(np.diff(x) <= 0):
-                check(f"gaskets.positions[{i + 1}]", x[i + 1], False,
-                      f"> gaskets.positions[{i}] = {x[i]:g} m (heights increase, bottom first)")  # fmt: skip
+                check(
+                    f"gaskets.positions[{i + 1}]",
+                    x[i + 1],
+                    False,
+                    f"> gaskets.positions[{i}] = {x[i]:g} m (heights increase, bottom first)",
+                )
 
 
 @pytree_dataclass
@@ -327,8 +546,14 @@ class Launch(_Leaves):
 
     SECTION = "launch"
     TITLE = "the launch thrust"
-    force: float = key(145600.0, "N", range=NONNEGATIVE, doc="launch thrust f along the "
-                       "sub-vehicle axis at its tail", source="paper, Table 2", symbol="f")  # fmt: skip
+    force: float = key(
+        145600.0,
+        "N",
+        range=NONNEGATIVE,
+        doc="launch thrust f along the sub-vehicle axis at its tail",
+        source="paper, Table 2",
+        symbol="f",
+    )
     duration: float = key(
         0.06, "s", range=POSITIVE, doc="t_h", source="paper, Table 2", symbol="t_h"
     )
@@ -348,21 +573,52 @@ class Sim(_Leaves):
     SECTION = "sim"
     TITLE = "integration"
     dt: float = key(1e-4, "s", range=POSITIVE, doc="RK4 step", source="—", symbol="Δt")
-    eps_compression: float = key(1e-5, "m", range=POSITIVE, doc="smooth-mode width of the "
-                                 "compression switch", source="—", symbol="ε_δ")  # fmt: skip
-    eps_station: float = key(5e-3, "m", range=POSITIVE, doc="smooth-mode width of the body-end "
-                             "switches", source="—", symbol="ε_ξ")  # fmt: skip
-    vibration_tau: float = key(5e-3, "s", range=POSITIVE, doc="time constant of the vibration "
-                               "load's high-pass filter (MODEL.md §9)", source="—", symbol="τ_v")  # fmt: skip
-    n_steps: int = key(20000, kind=INT, static=True, config=False,
-                       doc="RK4 steps: sim.duration / sim.dt")  # fmt: skip
-    save_every: int = key(10, kind=INT, static=True, doc="steps between saved samples; must "
-                          "divide the step count", source="—")  # fmt: skip
-    contact: str = key("hard", kind=STR, static=True, doc='`"hard"` (the paper\'s step '
-                       'switches, the reference) or `"smooth"` (differentiable); the optimiser, '
-                       'calibrate\'s refinement and sensitivity take smooth themselves', source="—")  # fmt: skip
-    quadrature_nodes: int = key(16, kind=INT, static=True, doc="Gauss–Legendre nodes over the "
-                                "exposed length", source="—")  # fmt: skip
+    eps_compression: float = key(
+        1e-5,
+        "m",
+        range=POSITIVE,
+        doc="smooth-mode width of the compression switch",
+        source="—",
+        symbol="ε_δ",
+    )
+    eps_station: float = key(
+        5e-3,
+        "m",
+        range=POSITIVE,
+        doc="smooth-mode width of the body-end switches",
+        source="—",
+        symbol="ε_ξ",
+    )
+    vibration_tau: float = key(
+        5e-3,
+        "s",
+        range=POSITIVE,
+        doc="time constant of the vibration load's high-pass filter (MODEL.md §9)",
+        source="—",
+        symbol="τ_v",
+    )
+    n_steps: int = key(
+        20000, kind=INT, static=True, config=False, doc="RK4 steps: sim.duration / sim.dt"
+    )
+    save_every: int = key(
+        10,
+        kind=INT,
+        static=True,
+        doc="steps between saved samples; must divide the step count",
+        source="—",
+    )
+    contact: str = key(
+        "hard",
+        kind=STR,
+        static=True,
+        doc='`"hard"` (the paper\'s step '
+        'switches, the reference) or `"smooth"` (differentiable); the optimiser, '
+        "calibrate's refinement and sensitivity take smooth themselves",
+        source="—",
+    )
+    quadrature_nodes: int = key(
+        16, kind=INT, static=True, doc="Gauss–Legendre nodes over the exposed length", source="—"
+    )
 
     EXTRA_KEYS = {"duration": Key(unit="s", range=POSITIVE, doc="simulated time", source="—")}
     DEFAULT_DURATION = 2.0
@@ -373,16 +629,31 @@ class Sim(_Leaves):
         return self.n_steps * self.dt
 
     def checks(self):
-        check("sim.duration", self.n_steps,
-              isinstance(self.n_steps, int) and self.n_steps >= 1, "at least one step of sim.dt")  # fmt: skip
-        check("sim.save_every", self.save_every,
-              isinstance(self.save_every, int) and self.save_every >= 1, "an integer >= 1")  # fmt: skip
-        check("sim.save_every", self.save_every, self.n_steps % self.save_every == 0,
-              f"a divisor of the step count {self.n_steps}")  # fmt: skip
+        check(
+            "sim.duration",
+            self.n_steps,
+            isinstance(self.n_steps, int) and self.n_steps >= 1,
+            "at least one step of sim.dt",
+        )
+        check(
+            "sim.save_every",
+            self.save_every,
+            isinstance(self.save_every, int) and self.save_every >= 1,
+            "an integer >= 1",
+        )
+        check(
+            "sim.save_every",
+            self.save_every,
+            self.n_steps % self.save_every == 0,
+            f"a divisor of the step count {self.n_steps}",
+        )
         check("sim.contact", self.contact, self.contact in CONTACT_MODES, "'smooth' or 'hard'")
-        check("sim.quadrature_nodes", self.quadrature_nodes,
-              isinstance(self.quadrature_nodes, int) and 1 <= self.quadrature_nodes <= 128,
-              "an integer in [1, 128]")  # fmt: skip
+        check(
+            "sim.quadrature_nodes",
+            self.quadrature_nodes,
+            isinstance(self.quadrature_nodes, int) and 1 <= self.quadrature_nodes <= 128,
+            "an integer in [1, 128]",
+        )
 
     @property
     def smooth(self) -> bool:
@@ -454,9 +725,11 @@ def nose_out_warning(params) -> str | None:
     out = body - float(np.min(t.length))
     if out <= NOSE_OUT_WARN:
         return None
-    return (f"the sub-vehicle's nose starts {out:.4g} m out of the tube (sub.tail_length + "
-            f"sub.head_length = {body:.4g} m, tube.length = {float(np.min(t.length)):.4g} m); "
-            "the model has no hydrodynamics on it before the launch (MODEL.md §4.6)")  # fmt: skip
+    return (
+        f"the sub-vehicle's nose starts {out:.4g} m out of the tube (sub.tail_length + "
+        f"sub.head_length = {body:.4g} m, tube.length = {float(np.min(t.length)):.4g} m); "
+        "the model has no hydrodynamics on it before the launch (MODEL.md §4.6)"
+    )
 
 
 def coarse_step(params) -> str | None:
@@ -550,8 +823,10 @@ class Params:
     def validate(self):
         s, t, g = self.sub, self.tube, self.gaskets
         if not bool(np.all(s.radius < t.radius)):  # either key may be the one set
-            raise ValueError(f"sub.radius = {show(s.radius)} m and tube.radius = {show(t.radius)} m: "
-                             "the sub-vehicle must be narrower than the tube (sub.radius < tube.radius)")  # fmt: skip
+            raise ValueError(
+                f"sub.radius = {show(s.radius)} m and tube.radius = {show(t.radius)} m: "
+                "the sub-vehicle must be narrower than the tube (sub.radius < tube.radius)"
+            )
         check(
             "tube.length",
             t.length,
@@ -569,8 +844,12 @@ class Params:
         if g.positions is not None:
             n = int(np.ceil(np.max(g.count) - 1e-9))
             top = np.asarray(g.positions)[n - 1]
-            check(f"gaskets.positions[{n - 1}]", top, bool(top <= t.length + 1e-12),
-                  f"<= tube.length = {show(t.length)} m (every gasket sits inside the tube)")  # fmt: skip
+            check(
+                f"gaskets.positions[{n - 1}]",
+                top,
+                bool(top <= t.length + 1e-12),
+                f"<= tube.length = {show(t.length)} m (every gasket sits inside the tube)",
+            )
         # The n-th gasket (MODEL.md §8); a relaxed count puts it at x_1 + (n − 1) Δl.
         n_last = g.count if g.relaxed else np.ceil(g.count)
         last = g.first + (n_last - 1) * g.spacing

@@ -25,8 +25,16 @@ FLAT_SPAN = 0.005
 def limit_line(ax, y, label, *, above: bool = True):
     """A horizontal limit at ``y`` with its label at the right end."""
     ax.axhline(y, **LIMIT)
-    ax.text(1.0, y, f"{label} ", transform=ax.get_yaxis_transform(), ha="right",
-            va="bottom" if above else "top", fontsize=7, color="tab:red")  # fmt: skip
+    ax.text(
+        1.0,
+        y,
+        f"{label} ",
+        transform=ax.get_yaxis_transform(),
+        ha="right",
+        va="bottom" if above else "top",
+        fontsize=7,
+        color="tab:red",
+    )
 
 
 def plain_numbers(ax):
@@ -50,8 +58,14 @@ def flat_axis(ax, y) -> bool:
         return False
     half = 0.5 * FLAT_SPAN * size
     ax.set_ylim(mid - half, mid + half)
-    ax.text(0.02, 0.04, f"spread {100 * np.ptp(y) / size:.2g} % (axis spans {100 * FLAT_SPAN:g} %)",
-            transform=ax.transAxes, fontsize=7, color="0.35")  # fmt: skip
+    ax.text(
+        0.02,
+        0.04,
+        f"spread {100 * np.ptp(y) / size:.2g} % (axis spans {100 * FLAT_SPAN:g} %)",
+        transform=ax.transAxes,
+        fontsize=7,
+        color="0.35",
+    )
     return True
 
 
@@ -67,10 +81,13 @@ def motion(arrays, params, path: Path):
 
     fig, ax = plt.subplots(2, 3, figsize=(12, 6.5))
     rows = [
-        ("x_u [m]", q.x_u), ("y_u [m]", q.y_u), ("η1 UUV pitch [deg]", np.degrees(q.eta1)),
-        ("x_s in tube [m]", tube(q.x_s)), ("y_s in tube [mm]", tube(q.y_s * 1e3)),
+        ("x_u [m]", q.x_u),
+        ("y_u [m]", q.y_u),
+        ("η1 UUV pitch [deg]", np.degrees(q.eta1)),
+        ("x_s in tube [m]", tube(q.x_s)),
+        ("y_s in tube [mm]", tube(q.y_s * 1e3)),
         ("η2 sub pitch in tube [deg]", tube(np.degrees(q.eta2))),
-    ]  # fmt: skip
+    ]
     for a, (label, v) in zip(ax.flat, rows):
         a.plot(t, v)
         a.set_ylabel(label)
@@ -102,8 +119,17 @@ def stage_lines(ax, t, st):
         idx = np.flatnonzero(st == s)
         if idx.size:
             ax.axvline(t[idx[0]], color="0.6", lw=0.8, ls="--")
-            ax.text(t[idx[0]], 0.98, f" {label}", transform=ax.get_xaxis_transform(),
-                    rotation=90, va="top", ha="right", fontsize=7, color="0.4")  # fmt: skip
+            ax.text(
+                t[idx[0]],
+                0.98,
+                f" {label}",
+                transform=ax.get_xaxis_transform(),
+                rotation=90,
+                va="top",
+                ha="right",
+                fontsize=7,
+                color="0.4",
+            )
 
 
 def gasket_colours(fig, axes, n: int):
@@ -203,8 +229,9 @@ def sweep_plots(out: Path, keys, table, metric_keys):
         groups = {None: np.arange(len(table))}
         if len(others) == 1 and len({r[others[0]] for r in table}) <= 10:
             values = list(dict.fromkeys(r[others[0]] for r in table))
-            groups = {v: np.array([i for i, r in enumerate(table) if r[others[0]] == v])
-                      for v in values}  # fmt: skip
+            groups = {
+                v: np.array([i for i, r in enumerate(table) if r[others[0]] == v]) for v in values
+            }
         bad = np.array([r["status"] != "ok" for r in table])
         rows = -(-len(metric_keys) // 4)  # every metric a panel, four to a row
         fig, axs = plt.subplots(rows, 4, figsize=(15, 3.25 * rows), sharex=True, squeeze=False)
@@ -235,8 +262,9 @@ def sweep_plots(out: Path, keys, table, metric_keys):
                 values = np.unique(x[np.isfinite(x)])
                 if len(values) <= 8:  # the swept values themselves as the ticks
                     ax.xaxis.set_major_locator(matplotlib.ticker.FixedLocator(values))
-                    ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(
-                        lambda v, _: f"{v:.3g}"))  # fmt: skip
+                    ax.xaxis.set_major_formatter(
+                        matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:.3g}")
+                    )
                     ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
             plain_numbers(ax)
         handles, labels = axs.flat[0].get_legend_handles_labels()
@@ -315,8 +343,13 @@ def tornado(path: Path, items, metric: dict, derived=()):
     of its own below, since those keys move with the ones they derive from."""
     panels = [(items, "keys you set")] + ([(derived, "derived keys")] if derived else [])
     heights = [max(len(p), 1) for p, _ in panels]
-    fig, axes = plt.subplots(len(panels), 1, squeeze=False, height_ratios=heights,
-                             figsize=(8, 0.45 * sum(heights) + 1.9 + 0.6 * (len(panels) - 1)))  # fmt: skip
+    fig, axes = plt.subplots(
+        len(panels),
+        1,
+        squeeze=False,
+        height_ratios=heights,
+        figsize=(8, 0.45 * sum(heights) + 1.9 + 0.6 * (len(panels) - 1)),
+    )
     for ax, (rows, what) in zip(axes[:, 0], panels):
         y = np.arange(len(rows))
         v = np.array([e for _, e in rows], dtype=float)
@@ -330,7 +363,8 @@ def tornado(path: Path, items, metric: dict, derived=()):
     value = "n/a" if metric["value"] is None else f"{metric['value']:.4g} {metric['unit']}"
     hard = metric.get("hard_value")
     hard = "" if hard is None else f"; hard contact {hard:.4g} {metric['unit']}"
-    fig.suptitle(f"{metric['label']}\n(smooth contact {value}{hard}): the {len(items)} largest",
-                 fontsize=10)  # fmt: skip
+    fig.suptitle(
+        f"{metric['label']}\n(smooth contact {value}{hard}): the {len(items)} largest", fontsize=10
+    )
     fig.tight_layout()
     save_figure(fig, path)

@@ -20,8 +20,14 @@ from sepjax.config import Config
 from sepjax.files import write_text
 from sepjax.sweep import METRIC_KEYS, build
 
-CASES = [("1", 20, 2.5e5), ("1", 20, 5e5), ("1", 20, 1e6),
-         ("2", 10, 5e5), ("2", 20, 2.5e5), ("2", 40, 1.25e5)]  # fmt: skip
+CASES = [
+    ("1", 20, 2.5e5),
+    ("1", 20, 5e5),
+    ("1", 20, 1e6),
+    ("2", 10, 5e5),
+    ("2", 20, 2.5e5),
+    ("2", 40, 1.25e5),
+]
 # Paper Table 3 [mm], rows n = 10, 20, 40 (printed "30"; MODEL.md §11), bottom/middle/top.
 PAPER_TABLE3 = {
     "left": {10: (0.5, 1.74, 9.37), 20: (0.5, 1.92, 9.46), 40: (0.5, 1.96, 9.58)},
@@ -51,17 +57,21 @@ def table3_agreement(t3, count: int = 20) -> dict:
             paper = PAPER_TABLE3[r["side"]][count]
             for region, want in zip(REGIONS, paper):
                 ratios[f"{r['side']}.{region}"] = r[f"{region}_mm"] / want - 1.0
-    return {"count": count, "relative_error": ratios,
-            "within_30": sum(abs(v) <= 0.3 for v in ratios.values()),
-            "within_50": sum(abs(v) <= 0.5 for v in ratios.values())}  # fmt: skip
+    return {
+        "count": count,
+        "relative_error": ratios,
+        "within_30": sum(abs(v) <= 0.3 for v in ratios.values()),
+        "within_50": sum(abs(v) <= 0.5 for v in ratios.values()),
+    }
 
 
 def run(cfg: Config, out: Path, *, progress=True, plots=True) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     points = [{"gaskets.count": n, "gaskets.stiffness": k} for _, n, k in CASES]
     params = build(cfg, points, contact="hard")
-    res = batch.evaluate(batch.stack(params), chunk=len(points), keep_trajectory=True,
-                         progress=progress)  # fmt: skip
+    res = batch.evaluate(
+        batch.stack(params), chunk=len(points), keep_trajectory=True, progress=progress
+    )
     summaries = [mx.summary(res.sample(i), params[i]) for i in range(len(points))]
     _summary_csv(out, summaries, res)
     t3 = _table3(out, summaries)
@@ -80,8 +90,15 @@ def _summary_csv(out, summaries, res):
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["case", "count", "stiffness", *METRIC_KEYS, "status"])
     for (case, n, k), s, st in zip(CASES, summaries, res.status):
-        w.writerow([case, n, repr(k), *("" if s[m] is None else repr(s[m]) for m in METRIC_KEYS),
-                    batch.STATUS[int(st)]])  # fmt: skip
+        w.writerow(
+            [
+                case,
+                n,
+                repr(k),
+                *("" if s[m] is None else repr(s[m]) for m in METRIC_KEYS),
+                batch.STATUS[int(st)],
+            ]
+        )
     write_text(out / "summary.csv", buf.getvalue())
 
 
@@ -92,15 +109,22 @@ def _table3(out, summaries):
             continue
         for side in ("left", "right"):
             b, m, t = regions(np.asarray(s[f"max_compression_{side}_mm"]))
-            rows.append({"side": side, "count": n, "stiffness": k, "bottom_mm": b, "middle_mm": m,
-                         "top_mm": t})  # fmt: skip
+            rows.append(
+                {
+                    "side": side,
+                    "count": n,
+                    "stiffness": k,
+                    "bottom_mm": b,
+                    "middle_mm": m,
+                    "top_mm": t,
+                }
+            )
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     cols = ["side", "count", "stiffness", "bottom_mm", "middle_mm", "top_mm"]
     w.writerow(cols)
     for r in rows:
-        w.writerow([r["side"], r["count"], repr(r["stiffness"]),
-                    *(repr(r[c]) for c in cols[3:])])  # fmt: skip
+        w.writerow([r["side"], r["count"], repr(r["stiffness"]), *(repr(r[c]) for c in cols[3:])])
     write_text(out / "table3.csv", buf.getvalue())
     return rows
 
@@ -212,10 +236,20 @@ def check_findings(summaries, res, params) -> list[dict]:
             "numbers": f"η1 at the end: {fmt(eta1_end, 'deg', c1)} (η10 = {eta10:.3g} deg)",
         }
     )
-    f.append(distribution("left", lambda b, m, t: t > m > b,
-                          "left gaskets' maximum compression grows towards the top of the tube"))  # fmt: skip
-    f.append(distribution("right", lambda b, m, t: m > b and m > t,
-                          "right gaskets' maximum compression peaks in the middle"))  # fmt: skip
+    f.append(
+        distribution(
+            "left",
+            lambda b, m, t: t > m > b,
+            "left gaskets' maximum compression grows towards the top of the tube",
+        )
+    )
+    f.append(
+        distribution(
+            "right",
+            lambda b, m, t: m > b and m > t,
+            "right gaskets' maximum compression peaks in the middle",
+        )
+    )
     rel = np.ptp(pitch[c2]) / np.mean(pitch[c2])
     f.append(
         {
@@ -253,9 +287,13 @@ def check_findings(summaries, res, params) -> list[dict]:
 
 
 def _report(t3, findings, summaries, res, agreement) -> str:
-    lines = ["# Reproduction of Chen et al. (2025), §4.2 and §4.3", "",
-             "Six hard-mode runs (the paper's switch functions) through the batch API. "
-             "Paper values from its Table 3; its row n3 = 30 is n = 40 (MODEL.md §11).", ""]  # fmt: skip
+    lines = [
+        "# Reproduction of Chen et al. (2025), §4.2 and §4.3",
+        "",
+        "Six hard-mode runs (the paper's switch functions) through the batch API. "
+        "Paper values from its Table 3; its row n3 = 30 is n = 40 (MODEL.md §11).",
+        "",
+    ]
     bad = [f"{i} ({batch.STATUS[int(s)]})" for i, s in enumerate(res.status) if s != batch.OK]
     if bad:
         lines += [
@@ -263,22 +301,41 @@ def _report(t3, findings, summaries, res, agreement) -> str:
             "their numbers describe a failed launch.",
             "",
         ]
-    lines += ["## Table 3: mean maximum compression by region [mm]", "",
-              "| side | n | k_e [N/m] | bottom (here / paper) | middle (here / paper) | top (here / paper) |",
-              "|---|---|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "## Table 3: mean maximum compression by region [mm]",
+        "",
+        "| side | n | k_e [N/m] | bottom (here / paper) | middle (here / paper) | top (here / paper) |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in t3:
         p = PAPER_TABLE3[r["side"]][r["count"]]
-        lines.append(f"| {r['side']} | {r['count']} | {r['stiffness']:.3g} | {r['bottom_mm']:.3g} / {p[0]} | "
-                     f"{r['middle_mm']:.3g} / {p[1]} | {r['top_mm']:.3g} / {p[2]} |")  # fmt: skip
+        lines.append(
+            f"| {r['side']} | {r['count']} | {r['stiffness']:.3g} | {r['bottom_mm']:.3g} / {p[0]} | "
+            f"{r['middle_mm']:.3g} / {p[1]} | {r['top_mm']:.3g} / {p[2]} |"
+        )
     errs = ", ".join(f"{k} {v:+.0%}" for k, v in agreement["relative_error"].items())
-    lines += ["", f"n = {agreement['count']}: {agreement['within_30']} of 6 cells within ±30 % of the "
-              f"paper, {agreement['within_50']} within ±50 % ({errs}).", ""]  # fmt: skip
-    lines += ["", "## The paper's findings, checked", "",
-              "| where | finding | here | numbers |", "|---|---|---|---|"]  # fmt: skip
+    lines += [
+        "",
+        f"n = {agreement['count']}: {agreement['within_30']} of 6 cells within ±30 % of the "
+        f"paper, {agreement['within_50']} within ±50 % ({errs}).",
+        "",
+    ]
+    lines += [
+        "",
+        "## The paper's findings, checked",
+        "",
+        "| where | finding | here | numbers |",
+        "|---|---|---|---|",
+    ]
     for x in findings:
         lines.append(f"| {x['where']} | {x['claim']} | **{x['verdict']}** | {x['numbers']} |")
-    lines += ["", "## Runs", "", "| case | n | k_e [N/m] | " + " | ".join(METRIC_KEYS) + " | strikes |",
-              "|---|---|---|" + "---|" * (len(METRIC_KEYS) + 1)]  # fmt: skip
+    lines += [
+        "",
+        "## Runs",
+        "",
+        "| case | n | k_e [N/m] | " + " | ".join(METRIC_KEYS) + " | strikes |",
+        "|---|---|---|" + "---|" * (len(METRIC_KEYS) + 1),
+    ]
     for (case, n, k), s in zip(CASES, summaries):
         vals = " | ".join("n/a" if s[m] is None else f"{s[m]:.4g}" for m in METRIC_KEYS)
         strikes = ", ".join(x["kind"] for x in s["strikes"]) or "none"

@@ -136,8 +136,9 @@ def jacobian(cfg: Config):
     """(plist, metric values (M,), ∂metric/∂key (M, P), status code, params)."""
     params, derived = smooth_case(cfg)
     plist = tuple(parameters(cfg, params))
-    values, jac, m = values_and_jacobian(params, plist=plist, derived=derived,
-                                         retrim=cfg.needs_trim)  # fmt: skip
+    values, jac, m = values_and_jacobian(
+        params, plist=plist, derived=derived, retrim=cfg.needs_trim
+    )
     return plist, np.asarray(values), np.asarray(jac), int(mx.status(m)), params
 
 
@@ -184,7 +185,7 @@ def run(cfg: Config) -> dict:
                 "label": mx.SCALAR_LABELS[k][0],
             }
             for k, v, h in zip(mx.SCALARS, values, hard)
-        },  # fmt: skip
+        },
         "parameters": {
             str(p.path): {
                 "value": p.value,
@@ -194,15 +195,15 @@ def run(cfg: Config) -> dict:
                 "derived_from": list(p.derived_from),
             }
             for p in plist
-        },  # fmt: skip
+        },
         "derivative": {
             k: {str(p.path): num(jac[i, j]) for j, p in enumerate(plist)}
             for i, k in enumerate(mx.SCALARS)
-        },  # fmt: skip
+        },
         "elasticity": {
             k: {str(p.path): num(e[i, j]) for j, p in enumerate(plist)}
             for i, k in enumerate(mx.SCALARS)
-        },  # fmt: skip
+        },
         "seconds": time.perf_counter() - t0,
         "_plist": plist,
     }
@@ -215,8 +216,11 @@ def top(
     first; the keys a user sets, or with ``derived`` the derived defaults (each
     moves with the keys it derives from, so it is no design lever of its own)."""
     labels = {str(p.path): p.label for p in result["_plist"] if p.derived == derived}
-    row = [(labels[k], v) for k, v in result["elasticity"][metric].items()
-           if v is not None and k in labels]  # fmt: skip
+    row = [
+        (labels[k], v)
+        for k, v in result["elasticity"][metric].items()
+        if v is not None and k in labels
+    ]
     return sorted(row, key=lambda kv: -abs(kv[1]))[:n]
 
 
@@ -226,8 +230,10 @@ def smooth_hard_warnings(result: dict) -> list[str]:
     for k, info in result["metrics"].items():
         r = info["smooth_vs_hard"]
         if r is not None and abs(r) > mx.SMOOTH_HARD_WARN:
-            out.append(f"{k}: smooth {info['value']:.4g} against hard {info['hard_value']:.4g} "
-                       f"{info['unit']} ({100 * r:+.1f} %); its derivatives are smooth contact's")  # fmt: skip
+            out.append(
+                f"{k}: smooth {info['value']:.4g} against hard {info['hard_value']:.4g} "
+                f"{info['unit']} ({100 * r:+.1f} %); its derivatives are smooth contact's"
+            )
     return out
 
 
@@ -250,8 +256,15 @@ def csv_text(result: dict) -> str:
     w.writerow(["derived_from", "", "", "", *(" ".join(par[k]["derived_from"]) for k in keys)])
     for m, info in result["metrics"].items():
         row = result["elasticity"][m]
-        w.writerow([m, info["unit"], _num_cell(info["value"]), _num_cell(info["hard_value"]),
-                    *("" if row[k] is None else repr(row[k]) for k in keys)])  # fmt: skip
+        w.writerow(
+            [
+                m,
+                info["unit"],
+                _num_cell(info["value"]),
+                _num_cell(info["hard_value"]),
+                *("" if row[k] is None else repr(row[k]) for k in keys),
+            ]
+        )
     return buf.getvalue()
 
 
@@ -271,8 +284,12 @@ def write(out, result: dict, *, plots: bool = True) -> list[str]:
 
         for m in result["metrics"]:
             name = f"tornado_{m}.png"
-            pl.tornado(out / name, top(result, m), result["metrics"][m],
-                       derived=top(result, m, derived=True))  # fmt: skip
+            pl.tornado(
+                out / name,
+                top(result, m),
+                result["metrics"][m],
+                derived=top(result, m, derived=True),
+            )
             names.append(name)
     return names
 

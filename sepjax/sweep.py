@@ -146,8 +146,19 @@ def read_csv(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def run(cfg: Config, points: list[dict], out: Path, *, chunk=64, resume=False, progress=True,
-        plots=True, contact=None, params_list=None, write=True) -> list[dict]:  # fmt: skip
+def run(
+    cfg: Config,
+    points: list[dict],
+    out: Path,
+    *,
+    chunk=64,
+    resume=False,
+    progress=True,
+    plots=True,
+    contact=None,
+    params_list=None,
+    write=True,
+) -> list[dict]:
     """Evaluate ``points`` into ``out``; returns the table of rows.
 
     Points that differ in a static setting (``sim.contact``, the step count, a
@@ -191,8 +202,9 @@ def run(cfg: Config, points: list[dict], out: Path, *, chunk=64, resume=False, p
                 write_csv(out / "sweep.csv", keys, [table[i] for i in sorted(table)])
 
         stacked = batch.stack([params_list[i] for i in g])
-        batch.evaluate(stacked, chunk=chunk, progress=progress and write, on_chunk=on_chunk,
-                       start=start)  # fmt: skip
+        batch.evaluate(
+            stacked, chunk=chunk, progress=progress and write, on_chunk=on_chunk, start=start
+        )
     if not write:
         return [table[i] for i in sorted(table)]
     result = read_csv(out / "sweep.csv")

@@ -64,8 +64,10 @@ class Distribution:
             if not bad.any():
                 return out
             out[bad] = rng.normal(self.a, self.b, int(bad.sum()))
-        raise ConfigError(f"uncertainty.{self.path}: bounds [{self.low:g}, {self.high:g}] "
-                          f"hold almost none of normal({self.a:g}, {self.b:g})")  # fmt: skip
+        raise ConfigError(
+            f"uncertainty.{self.path}: bounds [{self.low:g}, {self.high:g}] "
+            f"hold almost none of normal({self.a:g}, {self.b:g})"
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,8 +139,11 @@ def parse(table: dict) -> Uncertainty:
             if len(nums) != 2 or not nums[0] <= nums[1]:
                 _bad(where, f"{spec!r} must be {kind}:low:high with low <= high")
         elif nums[1] < 0 or (len(nums) == 4 and not nums[2] <= nums[0] <= nums[3]):
-            _bad(where, f"{spec!r} must be {kind}:mean:std[:low:high] with std >= 0 and "
-                        "low <= mean <= high")  # fmt: skip
+            _bad(
+                where,
+                f"{spec!r} must be {kind}:mean:std[:low:high] with std >= 0 and "
+                "low <= mean <= high",
+            )
         dists.append(Distribution(path, kind, *nums))
     return Uncertainty(tuple(dists), settings["seed"], settings["samples"])
 

@@ -93,9 +93,17 @@ def pareto(tmp_path_factory):
 
 # Files whose tests take longest start first, so the two workers finish together
 # (longest-first packing); within a file the order is unchanged.
-HEAVY_FIRST = ("test_calibrate.py", "test_optimize.py", "test_robust.py", "test_sensitivity.py",
-               "test_notebooks.py", "test_objective.py", "test_hydro.py", "test_batch.py",
-               "test_added_mass.py")  # fmt: skip
+HEAVY_FIRST = (
+    "test_calibrate.py",
+    "test_optimize.py",
+    "test_robust.py",
+    "test_sensitivity.py",
+    "test_notebooks.py",
+    "test_objective.py",
+    "test_hydro.py",
+    "test_batch.py",
+    "test_added_mass.py",
+)
 
 
 def pytest_collection_modifyitems(config, items):

@@ -137,8 +137,10 @@ class Reference:
             u = v_s @ e
             F_s = F_s - 0.5 * self.rho * self.C_dx * np.pi * self.R_s**2 * u * abs(u) * e
             # Slender-body potential term at the nose: ½ρV² A C_Nα · ½ sin 2α.
-            for xi_p, area, slope, out in ((self.l2, np.pi * self.R_s**2, self.C_Nn, True),
-                                           (-self.l1, self.S_f, self.C_Lf, (self.L - x_s) / cos2 < -self.l1)):  # fmt: skip
+            for xi_p, area, slope, out in (
+                (self.l2, np.pi * self.R_s**2, self.C_Nn, True),
+                (-self.l1, self.S_f, self.C_Lf, (self.L - x_s) / cos2 < -self.l1),
+            ):
                 w_p = v_s @ n + w_s * xi_p
                 a = np.arctan2(-w_p, u)
                 q = 0.5 * self.rho * (u * u + w_p * w_p)
@@ -220,16 +222,24 @@ class Reference:
         segments = [(self.t0 + self.th, True, True), (t_end, False, True)]
         for t_stop, thrust, tube in segments:
             sel = (t_eval > t) & (t_eval <= t_stop)
-            sol = solve_ivp(self.free_rhs, (t, t_stop), Y, t_eval=t_eval[sel], args=(thrust, tube),
-                            events=exit_event if tube else None, **kw)  # fmt: skip
+            sol = solve_ivp(
+                self.free_rhs,
+                (t, t_stop),
+                Y,
+                t_eval=t_eval[sel],
+                args=(thrust, tube),
+                events=exit_event if tube else None,
+                **kw,
+            )
             k = sol.y.shape[1]
             out[np.flatnonzero(sel)[:k]] = [self.to_q(y) for y in sol.y.T]
             Y, t = sol.y[:, -1] if sol.status != 1 else sol.y_events[0][0], sol.t[-1]
             if sol.status == 1:  # exited: the rest without the tube
                 t = sol.t_events[0][0]
                 sel = (t_eval > t) & (t_eval <= t_end)
-                sol = solve_ivp(self.free_rhs, (t, t_end), Y, t_eval=t_eval[sel],
-                                args=(False, False), **kw)  # fmt: skip
+                sol = solve_ivp(
+                    self.free_rhs, (t, t_end), Y, t_eval=t_eval[sel], args=(False, False), **kw
+                )
                 out[sel] = [self.to_q(y) for y in sol.y.T]
                 break
         return out

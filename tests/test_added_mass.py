@@ -48,11 +48,23 @@ def _free(*extra):
 
     A nose-lift slope of 2 is exactly what the impulse carries, so nothing external remains.
     """
-    return make_params(*AM, "env.g=0", "uuv.cl=[0.0]", "uuv.cd=[0.0]", "uuv.cm=[0.0]",
-                       "uuv.cmq=0", "sub.nose_lift_slope=2",
-                       "uuv.alpha=0", "uuv.thrust=0", "uuv.elevator_moment=0",
-                       "sub.crossflow_cd=0", "sub.axial_cd=0", "sim.duration=1.3",
-                       "sim.save_every=1", *extra)  # fmt: skip
+    return make_params(
+        *AM,
+        "env.g=0",
+        "uuv.cl=[0.0]",
+        "uuv.cd=[0.0]",
+        "uuv.cm=[0.0]",
+        "uuv.cmq=0",
+        "sub.nose_lift_slope=2",
+        "uuv.alpha=0",
+        "uuv.thrust=0",
+        "uuv.elevator_moment=0",
+        "sub.crossflow_cd=0",
+        "sub.axial_cd=0",
+        "sim.duration=1.3",
+        "sim.save_every=1",
+        *extra,
+    )
 
 
 def _drift(contact, dt, *extra):
@@ -75,8 +87,11 @@ def _drift(contact, dt, *extra):
     stage = np.asarray(r.trajectory.stage)
     lin, ang, fluid = (np.asarray(a) for a in totals(r.trajectory.y, jnp.asarray(stage == 1)))
     after = stage >= 2
-    return (np.max(np.abs(lin[after] - lin[after][0])), np.max(np.abs(ang[after] - ang[after][0])),
-            np.max(np.abs(fluid)))  # fmt: skip
+    return (
+        np.max(np.abs(lin[after] - lin[after][0])),
+        np.max(np.abs(ang[after] - ang[after][0])),
+        np.max(np.abs(fluid)),
+    )
 
 
 @pytest.mark.slow

@@ -20,8 +20,14 @@ def family():
     ks = (2.5e5, 5e5, 1e6)
     ns = (10, 15, 20)
     # three counts in one batch: every layout built for the 20 slots of the largest
-    return common_slots([make_params(*SHORT, 'sim.contact="hard"', f"gaskets.stiffness={k}",
-                                     f"gaskets.count={n}") for k, n in zip(ks, ns)])  # fmt: skip
+    return common_slots(
+        [
+            make_params(
+                *SHORT, 'sim.contact="hard"', f"gaskets.stiffness={k}", f"gaskets.count={n}"
+            )
+            for k, n in zip(ks, ns)
+        ]
+    )
 
 
 @pytest.mark.slow
@@ -110,7 +116,8 @@ def test_sharded_over_two_host_devices_equals_one_device():
     """batch.evaluate, and batch.spread for any jitted batch."""
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     code = SHARDED.format(short=SHORT)
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "SHARDED-OK 3" in out.stdout and "SPREAD-OK" in out.stdout

@@ -21,11 +21,19 @@ def _targets(tmp_path):
     """Hard-mode targets from the simulator itself at the TRUE values."""
     vals = {}
     for k in (2.5e5, 1e6):
-        p = make_params(*SHORT, 'sim.contact="hard"', f"gaskets.stiffness={k}",
-                        *(f"{key}={v}" for key, v in TRUE.items()))  # fmt: skip
+        p = make_params(
+            *SHORT,
+            'sim.contact="hard"',
+            f"gaskets.stiffness={k}",
+            *(f"{key}={v}" for key, v in TRUE.items()),
+        )
         s = summary(simulate(p).metrics, p)
-        vals[k] = (s["pitch_sub_deg"], s["peak_load_N"],
-                   regions(np.asarray(s["max_compression_left_mm"]))[2], s["pitch_uuv_deg"])  # fmt: skip
+        vals[k] = (
+            s["pitch_sub_deg"],
+            s["peak_load_N"],
+            regions(np.asarray(s["max_compression_left_mm"]))[2],
+            s["pitch_uuv_deg"],
+        )
     text = f"""
 [calibrate]
 free = {{ "sub.nose_lift_slope" = [2.0, 4.0], "uuv.cmq" = [-1.0, -0.1] }}
@@ -104,9 +112,13 @@ def test_the_hard_finish_recovers_hard_mode_truth_a_smooth_fit_misses(tmp_path):
     targets = {"pitch_sub_deg": s["pitch_sub_deg"], "peak_load_N": s["peak_load_N"]}
     targets |= {f"table3.right.{r}_mm": v for r, v in zip(REGIONS, right)}
     targets |= {f"table3.left.{r}_mm": v for r, v in zip(REGIONS, left)}
-    text = ['[calibrate]', 'free = { "gaskets.first" = [0.05, 0.40], '
-            '"gaskets.preload" = [0.0002, 0.0015] }', "screen = 4", "starts = 1",
-            "max_iterations = 12"]  # fmt: skip
+    text = [
+        "[calibrate]",
+        'free = { "gaskets.first" = [0.05, 0.40], "gaskets.preload" = [0.0002, 0.0015] }',
+        "screen = 4",
+        "starts = 1",
+        "max_iterations = 12",
+    ]
     for metric, v in targets.items():
         text += ["[[target]]", f'metric = "{metric}"', f"value = {v!r}", f"sigma = {0.01 * v!r}"]
     path = tmp_path / "targets.toml"
@@ -125,12 +137,15 @@ def test_hold_keeps_table2_trim_while_other_keys_move_it():
     p = make_params("uuv.speed=1.0", "tube.x=0.3")
     t0 = trim.solve(p)
     assert abs(float(t0.thrust) - 40.42) > 5 and abs(float(t0.elevator_moment) - 4470.44) > 500
-    hold = {"thrust": (40.42, "uuv.cd[0]", 0.0, 1.0),
-            "elevator_moment": (4470.44, "uuv.cm[0]", -np.inf, np.inf)}  # fmt: skip
+    hold = {
+        "thrust": (40.42, "uuv.cd[0]", 0.0, 1.0),
+        "elevator_moment": (4470.44, "uuv.cm[0]", -np.inf, np.inf),
+    }
     held = cal.hold_trim(p, hold)
     t = trim.solve(held)
-    np.testing.assert_allclose([float(t.thrust), float(t.elevator_moment)], [40.42, 4470.44],
-                               rtol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(
+        [float(t.thrust), float(t.elevator_moment)], [40.42, 4470.44], rtol=1e-9
+    )
     # A bound on the re-solved key wins: the trim then misses, and says so.
     bounded = cal.hold_trim(p, {"elevator_moment": (4470.44, "uuv.cm[0]", -0.01, 0.01)})
     assert abs(float(np.asarray(bounded.uuv.cm)[0])) <= 0.01 + 1e-15
@@ -140,19 +155,30 @@ def test_hold_keeps_table2_trim_while_other_keys_move_it():
 @pytest.mark.parametrize(
     "text, words",
     [
-        ('[calibrate]\nfree = { "sub.nope" = [0, 1] }\n[[target]]\nmetric="pitch_sub_deg"\nvalue=1',
-         "sub.nope"),
-        ('[calibrate]\nfree = { "sub.radius" = [0.3, 0.2] }\n[[target]]\nmetric="pitch_sub_deg"\nvalue=1',
-         "low < high"),
-        ('[calibrate]\nfree = { "uuv.cm" = [0, 1] }\n[[target]]\nmetric="pitch_sub_deg"\nvalue=1',
-         "uuv.cm[i]"),
-        ('[calibrate]\nfree = { "sub.radius" = [0.2, 0.3] }\n[[target]]\nmetric="pitch"\nvalue=1',
-         "must be one of"),
-        ('[calibrate]\nfree = { "sub.radius" = [0.2, 0.3] }\ntie = { "tube.radius" = ["sub.mass", 0.02] }\n'
-         '[[target]]\nmetric="pitch_sub_deg"\nvalue=1', "free keys"),
+        (
+            '[calibrate]\nfree = { "sub.nope" = [0, 1] }\n[[target]]\nmetric="pitch_sub_deg"\nvalue=1',
+            "sub.nope",
+        ),
+        (
+            '[calibrate]\nfree = { "sub.radius" = [0.3, 0.2] }\n[[target]]\nmetric="pitch_sub_deg"\nvalue=1',
+            "low < high",
+        ),
+        (
+            '[calibrate]\nfree = { "uuv.cm" = [0, 1] }\n[[target]]\nmetric="pitch_sub_deg"\nvalue=1',
+            "uuv.cm[i]",
+        ),
+        (
+            '[calibrate]\nfree = { "sub.radius" = [0.2, 0.3] }\n[[target]]\nmetric="pitch"\nvalue=1',
+            "must be one of",
+        ),
+        (
+            '[calibrate]\nfree = { "sub.radius" = [0.2, 0.3] }\ntie = { "tube.radius" = ["sub.mass", 0.02] }\n'
+            '[[target]]\nmetric="pitch_sub_deg"\nvalue=1',
+            "free keys",
+        ),
         ('[calibrate]\nfree = { "sub.radius" = [0.2, 0.3] }\n', "at least one [[target]]"),
     ],
-)  # fmt: skip
+)
 def test_bad_targets_are_one_line_naming_the_problem(tmp_path, text, words, capsys):
     path = tmp_path / "t.toml"
     path.write_text(text)

@@ -20,19 +20,45 @@ SHORT = [a for s in _SHORT for a in ("--set", s)]
 def test_simulate_writes_every_output(tmp_path, capsys):
     out = tmp_path / "run"
     assert cli.main(["simulate", "--out", str(out), *SHORT]) == 0
-    for name in ("trajectory.npz", "summary.json", "config.toml", "motion.png",
-                 "compression.png", "forces.png"):  # fmt: skip
+    for name in (
+        "trajectory.npz",
+        "summary.json",
+        "config.toml",
+        "motion.png",
+        "compression.png",
+        "forces.png",
+    ):
         assert (out / name).is_file(), name
     z = np.load(out / "trajectory.npz")
-    assert set(z.files) == {"t", "q", "qdot", "stage", "compression_left", "compression_right",
-                            "force_left", "force_right"}  # fmt: skip
+    assert set(z.files) == {
+        "t",
+        "q",
+        "qdot",
+        "stage",
+        "compression_left",
+        "compression_right",
+        "force_left",
+        "force_right",
+    }
     assert z["q"].shape == (len(z["t"]), 6) and z["compression_left"].shape == (len(z["t"]), 20)
     assert z["force_left"].shape == z["t"].shape
     s = json.loads((out / "summary.json").read_text())
-    for key in ("pitch_sub_deg", "pitch_uuv_deg", "peak_load_N", "peak_gasket_force_N",
-                "load_fluctuation_N", "max_compression_left_mm", "max_compression_right_mm",
-                "exit_time_s", "exit_speed_mps", "min_clearance_mm", "trim", "strikes", "valid",
-                "status"):  # fmt: skip
+    for key in (
+        "pitch_sub_deg",
+        "pitch_uuv_deg",
+        "peak_load_N",
+        "peak_gasket_force_N",
+        "load_fluctuation_N",
+        "max_compression_left_mm",
+        "max_compression_right_mm",
+        "exit_time_s",
+        "exit_speed_mps",
+        "min_clearance_mm",
+        "trim",
+        "strikes",
+        "valid",
+        "status",
+    ):
         assert key in s, key
     assert len(s["max_compression_left_mm"]) == 20
     assert s["exit_time_s"] is not None and 0.3 < s["exit_time_s"] < 0.7
@@ -88,8 +114,9 @@ def test_trim_json(capsys):
 def test_bad_config_exits_2_with_one_line(tmp_path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[gaskets]\nstiffnes = 1e5\n")
-    r = subprocess.run([sys.executable, "-m", "sepjax.cli", "trim", str(cfg)],
-                       capture_output=True, text=True)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "sepjax.cli", "trim", str(cfg)], capture_output=True, text=True
+    )
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert lines == ["sepjax: error: unknown key gaskets.stiffnes (did you mean 'stiffness'?)"]
@@ -113,7 +140,11 @@ def test_force_removes_the_stale_files_of_an_earlier_run_and_nothing_else(tmp_pa
     assert "--force removes what sepjax wrote there" in capsys.readouterr().err
     assert cli.main(["simulate", "--out", str(out), *SHORT, "--no-plots", "--force"]) == 0
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
-        "config.toml", "notes.txt", "summary.json", "trajectory.npz"]  # fmt: skip
+        "config.toml",
+        "notes.txt",
+        "summary.json",
+        "trajectory.npz",
+    ]
 
 
 @pytest.mark.slow
@@ -121,8 +152,11 @@ def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
     """An absurd cross-flow drag coefficient overflows the sub-vehicle's state in stage 2."""
     args = ["--set", "sub.crossflow_cd=1e12", "--set", "sim.duration=0.6"]
     out = tmp_path / "run"
-    r = subprocess.run([sys.executable, "-m", "sepjax.cli", "simulate", "--out", str(out), *args],
-                       capture_output=True, text=True)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "sepjax.cli", "simulate", "--out", str(out), *args],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 3
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("sepjax:")]
     # released at 0.5 s, it overflows within steps; in hard contact the runaway state
@@ -156,8 +190,17 @@ def test_a_wall_strike_is_a_failed_separation_exit_4_and_flagged_invalid(tmp_pat
     """Two soft gaskets at the bottom cannot hold the sub-vehicle off the wall."""
     out = tmp_path / "strike"
     # 20 slots, as the other short runs here: their compiled programs serve this one
-    args = ["--set", "gaskets.count=2", "--set", "gaskets.stiffness=5e4", "--set",
-            "gaskets.spacing=0.05", "--set", "gaskets.max_count=20", "--no-plots"]  # fmt: skip
+    args = [
+        "--set",
+        "gaskets.count=2",
+        "--set",
+        "gaskets.stiffness=5e4",
+        "--set",
+        "gaskets.spacing=0.05",
+        "--set",
+        "gaskets.max_count=20",
+        "--no-plots",
+    ]
     assert cli.main(["simulate", "--out", str(out), *SHORT, *args]) == cli.EXIT_FAILED == 4
     s = json.loads((out / "summary.json").read_text())
     assert s["valid"] is False and s["status"] == "strike"
@@ -212,8 +255,18 @@ def test_a_stable_but_coarse_step_warns_and_check_dt_compares_dt_with_half_of_it
     assert msg.startswith("sim.dt = 0.01 s is stable but coarse: ω·dt = 1.58")
     assert "sim.dt <= 0.0016 s" in msg and "\n" not in msg
     monkeypatch.chdir(tmp_path)
-    argv = ["simulate", "--check-dt", "--set", "sim.dt=2e-3", "--set", "sim.duration=0.7",
-            "--set", "launch.time=0.05", "--set", 'sim.contact="hard"']  # fmt: skip
+    argv = [
+        "simulate",
+        "--check-dt",
+        "--set",
+        "sim.dt=2e-3",
+        "--set",
+        "sim.duration=0.7",
+        "--set",
+        "launch.time=0.05",
+        "--set",
+        'sim.contact="hard"',
+    ]
     assert cli.main(argv) == 0
     out, err = capsys.readouterr()
     warning = [e for e in err.splitlines() if e.startswith("sepjax: warning: sim.dt = 0.002 s")]
@@ -264,8 +317,14 @@ def test_a_second_process_finds_its_programs_in_the_cache(tmp_path):
     }
 
     def run():
-        out = subprocess.run([sys.executable, "-c", _COUNT_CACHE], env=env, check=True,
-                             capture_output=True, text=True, timeout=120)  # fmt: skip
+        out = subprocess.run(
+            [sys.executable, "-c", _COUNT_CACHE],
+            env=env,
+            check=True,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         _, hits, _, misses = out.stderr.split()[-4:]
         return int(hits), int(misses)
 
@@ -276,6 +335,11 @@ def test_a_second_process_finds_its_programs_in_the_cache(tmp_path):
     # switched off, nothing is written, not even to the default folder
     env |= {"SEPJAX_CACHE_DIR": "off", "HOME": str(tmp_path / "home")}
     env.pop("XDG_CACHE_HOME", None)
-    subprocess.run([sys.executable, "-m", "sepjax", "trim", "--json"], env=env, check=True,
-                   capture_output=True, timeout=120)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "sepjax", "trim", "--json"],
+        env=env,
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
     assert not (tmp_path / "home").exists()

@@ -35,7 +35,12 @@ def test_round_trip_and_the_top_spacing_puts_the_last_gasket_at_the_exit():
 def test_default_bounds_follow_the_issue():
     b = dz.Bounds.for_params(make_params())
     assert (b.stiffness_min, b.stiffness_max, b.count_min, b.count_max, b.spacing_min) == (
-        5e4, 5e6, 2.0, 40.0, 0.05)  # fmt: skip
+        5e4,
+        5e6,
+        2.0,
+        40.0,
+        0.05,
+    )
 
 
 def test_bounds_that_cannot_hold_n_max_gaskets_are_refused():

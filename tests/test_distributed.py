@@ -30,11 +30,27 @@ def free_port() -> int:
 
 def start(out, n=2, command=("sepjax", *SWEEP)):
     port = free_port()
-    return [subprocess.Popen([sys.executable, "-m", *command, "--out", str(out),
-                              "--coordinator", f"127.0.0.1:{port}", "--num-processes", str(n),
-                              "--process-id", str(i)],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-            for i in range(n)]  # fmt: skip
+    return [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                *command,
+                "--out",
+                str(out),
+                "--coordinator",
+                f"127.0.0.1:{port}",
+                "--num-processes",
+                str(n),
+                "--process-id",
+                str(i),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(n)
+    ]
 
 
 def rows(path):
@@ -70,7 +86,11 @@ def test_two_processes_write_the_rows_of_one(tmp_path, single):
     assert "process 0 writes them" in outs[1][0]
     assert_rows_equal(rows(tmp_path / "two" / "sweep.csv"), single)
     assert sorted(f.name for f in (tmp_path / "two").iterdir()) == [
-        ".sepjax-written", "base.toml", "sweep.csv", "sweep.json"]  # fmt: skip
+        ".sepjax-written",
+        "base.toml",
+        "sweep.csv",
+        "sweep.json",
+    ]
 
 
 @pytest.mark.slow
@@ -97,12 +117,18 @@ def test_a_killed_process_fails_the_other_fast_and_resume_completes(tmp_path, si
 
 @pytest.mark.slow
 def test_an_unreachable_coordinator_fails_within_the_timeout(tmp_path):
-    code = ("import sys; from sepjax import distributed as d\n"
-            "try:\n    d.start(d.Group(sys.argv[1], 2, 1), timeout=3)\n"
-            "except d.JoinError as e:\n    print(e); sys.exit(5)\n")  # fmt: skip
+    code = (
+        "import sys; from sepjax import distributed as d\n"
+        "try:\n    d.start(d.Group(sys.argv[1], 2, 1), timeout=3)\n"
+        "except d.JoinError as e:\n    print(e); sys.exit(5)\n"
+    )
     t = time.monotonic()
-    r = subprocess.run([sys.executable, "-c", code, f"127.0.0.1:{free_port()}"],
-                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-c", code, f"127.0.0.1:{free_port()}"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 5 and time.monotonic() - t < 30
     assert "could not join the process group at 127.0.0.1:" in r.stdout
 
@@ -124,8 +150,10 @@ def test_bad_process_flags_get_one_line(group, words):
 
 
 def test_the_command_needs_a_shared_out_folder(capsys):
-    assert cli.main([*SWEEP, "--coordinator", "h:5000", "--num-processes", "2",
-                     "--process-id", "0"]) == cli.EXIT_USAGE  # fmt: skip
+    assert (
+        cli.main([*SWEEP, "--coordinator", "h:5000", "--num-processes", "2", "--process-id", "0"])
+        == cli.EXIT_USAGE
+    )
     assert "--out: required across processes" in capsys.readouterr().err
 
 

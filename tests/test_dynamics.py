@@ -78,9 +78,15 @@ def test_agrees_with_an_independent_absolute_coordinate_model():
     """
     # dt = 50 µs: at the default 100 µs RK4's own error in y_s is 1.4e-3 of its range
     # on the calibrated case (measured against dt/2), as large as the tolerance.
-    hard_params = make_params('sim.contact="hard"', "sim.duration=1.2", "sub.added_mass=false",
-                              "uuv.added_mass=[0, 0, 0]", "sub.fin_area=0.08", "sim.dt=5e-5",
-                              "sim.save_every=20")  # fmt: skip
+    hard_params = make_params(
+        'sim.contact="hard"',
+        "sim.duration=1.2",
+        "sub.added_mass=false",
+        "uuv.added_mass=[0, 0, 0]",
+        "sub.fin_area=0.08",
+        "sim.dt=5e-5",
+        "sim.save_every=20",
+    )
     r = integrate.simulate(hard_params)
     assert float(r.metrics.exit_time) < 1.2
     t = np.asarray(r.trajectory.t)

@@ -77,8 +77,12 @@ def test_nose_lift_acts_at_the_head_with_the_kirchhoff_share_removed():
     for am in ("false", "true"):
         loads = []
         for slope in (0.0, 2.0):
-            p = make_params(f"sub.added_mass={am}", f"sub.nose_lift_slope={slope}", "sub.crossflow_cd=0",
-                            "sub.axial_cd=0")  # fmt: skip
+            p = make_params(
+                f"sub.added_mass={am}",
+                f"sub.nose_lift_slope={slope}",
+                "sub.crossflow_cd=0",
+                "sub.axial_cd=0",
+            )
             f, m = fz.sub_hydro(v_s, 0.0, 0.0, 1.0, 1.0, p, False)
             loads.append((np.asarray(f), float(m)))
         out[am] = loads

@@ -39,14 +39,20 @@ def test_every_design_vector_is_a_valid_layout_and_the_start_maps_back():
         _space(p, min_gap=0.2).start(k_l, k_r, space.fixed_positions)
 
 
-@pytest.mark.parametrize("table, message", [
-    ({"min_clearence_mm": 10}, "design.min_clearence_mm = 'min_clearence_mm': must be one of"),
-    ({"max_vibration_N": "low"}, "design.max_vibration_N = 'low': must be a finite number"),
-    ({"stiffness": [5e6, 5e4]}, "design.stiffness = [5000000.0, 50000.0]: must be [lo, hi]"),
-    ({"count": 2.5}, "design.count = 2.5: must be an integer >= 2"),
-    ({"count": [20, 10]}, "design.count = [20, 10]: must be an integer >= 2 (fixed) or [lo, hi]"),
-    ({"vary": ["count"]}, "design.vary = ['count']: must be a non-empty list"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "table, message",
+    [
+        ({"min_clearence_mm": 10}, "design.min_clearence_mm = 'min_clearence_mm': must be one of"),
+        ({"max_vibration_N": "low"}, "design.max_vibration_N = 'low': must be a finite number"),
+        ({"stiffness": [5e6, 5e4]}, "design.stiffness = [5000000.0, 50000.0]: must be [lo, hi]"),
+        ({"count": 2.5}, "design.count = 2.5: must be an integer >= 2"),
+        (
+            {"count": [20, 10]},
+            "design.count = [20, 10]: must be an integer >= 2 (fixed) or [lo, hi]",
+        ),
+        ({"vary": ["count"]}, "design.vary = ['count']: must be a non-empty list"),
+    ],
+)
 def test_a_bad_design_table_is_one_line(table, message):
     with pytest.raises(ValueError) as e:
         constraints.DesignTable.read(table)
@@ -96,8 +102,21 @@ def graded_run(tmp_path_factory):
         f"stiffness_grades = {list(GRADES)}\n"
     )
     sets = [a for s in SHORT for a in ("--set", s)]
-    code = cli.main([str(cfg), "--weight", "0.5", "--layout", "graded", "--steps", "3",
-                     "--out", str(out), "--no-plots", *sets])  # fmt: skip
+    code = cli.main(
+        [
+            str(cfg),
+            "--weight",
+            "0.5",
+            "--layout",
+            "graded",
+            "--steps",
+            "3",
+            "--out",
+            str(out),
+            "--no-plots",
+            *sets,
+        ]
+    )
     return code, out
 
 
@@ -123,8 +142,20 @@ def test_a_graded_run_returns_a_hard_feasible_design_that_simulate_reproduces(gr
     assert r["rounding_evaluations"] > 40  # at least one pass over the 40 stiffnesses
     # best.toml is the catalogue layout; hard-mode simulate gives the metrics reported
     sim = tmp_path / "sim"
-    assert cli.main(["simulate", str(out / "best.toml"), "--set", 'sim.contact="hard"',
-                     "--out", str(sim), "--no-plots"]) == 0  # fmt: skip
+    assert (
+        cli.main(
+            [
+                "simulate",
+                str(out / "best.toml"),
+                "--set",
+                'sim.contact="hard"',
+                "--out",
+                str(sim),
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
     s = json.loads((sim / "summary.json").read_text())
     for k in ("pitch_sub_deg", "peak_load_N", "min_clearance_mm", "vibration_load_N"):
         assert s[k] == pytest.approx(c["table"][k], rel=1e-12), k
@@ -138,8 +169,21 @@ def test_an_infeasible_design_table_exits_non_zero_with_one_line(tmp_path, capsy
     cfg = tmp_path / "design.toml"  # more than the 20 mm radial gap: no layout can keep it
     cfg.write_text('[design]\nvary = ["stiffness"]\nmin_clearance_mm = 25.0\n')
     sets = [a for s in SHORT for a in ("--set", s)]
-    code = cli.main([str(cfg), "--weight", "0.5", "--layout", "graded", "--steps", "1",
-                     "--out", str(tmp_path / "run"), "--no-plots", *sets])  # fmt: skip
+    code = cli.main(
+        [
+            str(cfg),
+            "--weight",
+            "0.5",
+            "--layout",
+            "graded",
+            "--steps",
+            "1",
+            "--out",
+            str(tmp_path / "run"),
+            "--no-plots",
+            *sets,
+        ]
+    )
     assert code == 4
     errors = [x for x in capsys.readouterr().err.splitlines() if x.startswith("optimize: error")]
     assert len(errors) == 1 and "no layout met every [design] constraint" in errors[0]

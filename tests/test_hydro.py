@@ -31,8 +31,10 @@ TRUE = {"cl": [0.01, 1.9, -0.4, 2.5], "cd": [0.06975, 0.02, 1.5, -0.3], "cm": [0
 def _table(tmp_path, noise=0.0, n=41, seed=0):
     a = np.linspace(-20, 20, n)
     rng = np.random.default_rng(seed)
-    cols = {c: np.polynomial.polynomial.polyval(np.radians(a), TRUE[c]) + noise * rng.normal(size=n)
-            for c in TRUE}  # fmt: skip
+    cols = {
+        c: np.polynomial.polynomial.polyval(np.radians(a), TRUE[c]) + noise * rng.normal(size=n)
+        for c in TRUE
+    }
     return _write(tmp_path / "cfd.csv", a, cols)
 
 

@@ -55,8 +55,9 @@ def test_rk4_fourth_order_on_a_window_without_switching():
 
         return jax.lax.fori_loop(0, n, body, y0)
 
-    errors = [float(jnp.max(jnp.abs(end_state(y0, dt, int(round(t_span / dt))) - ref)))
-              for dt in dts]  # fmt: skip
+    errors = [
+        float(jnp.max(jnp.abs(end_state(y0, dt, int(round(t_span / dt))) - ref))) for dt in dts
+    ]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 3.5) & (orders < 4.5)), (errors, orders)
 
@@ -66,8 +67,14 @@ def test_smooth_mode_converges_to_hard_mode():
     hard = integrate.simulate(make_params('sim.contact="hard"')).metrics
     n = 20
     vib = ("vibration_left", "vibration_right")
-    ref = np.concatenate([hard.max_comp_left[:n], hard.max_comp_right[:n], [hard.pitch_sub],
-                          [getattr(hard, v) for v in vib]])  # fmt: skip
+    ref = np.concatenate(
+        [
+            hard.max_comp_left[:n],
+            hard.max_comp_right[:n],
+            [hard.pitch_sub],
+            [getattr(hard, v) for v in vib],
+        ]
+    )
     diffs = []
     for k in range(4):
         p = make_params(
@@ -76,8 +83,9 @@ def test_smooth_mode_converges_to_hard_mode():
             f"sim.eps_station={5e-3 / 10**k}",
         )
         m = integrate.simulate(p).metrics
-        got = np.concatenate([m.max_comp_left[:n], m.max_comp_right[:n], [m.pitch_sub],
-                              [getattr(m, v) for v in vib]])  # fmt: skip
+        got = np.concatenate(
+            [m.max_comp_left[:n], m.max_comp_right[:n], [m.pitch_sub], [getattr(m, v) for v in vib]]
+        )
         diffs.append(np.max(np.abs(got - ref) / ref))
     assert all(b < a for a, b in zip(diffs, diffs[1:])), diffs
     assert diffs[-1] < 0.01, diffs
@@ -184,8 +192,10 @@ def test_exact_slots_give_the_padded_layouts_results():
     and a stiffer, more preloaded one with all three stages, in both contact
     modes, every state stays within 1e-12 of its range of the padded run's and
     every metric within 1e-12 (the per-slot ones on the real slots)."""
-    cases = [make_params("sim.duration=0.6"),
-             make_params(*SHORT, "gaskets.stiffness=1e6", "gaskets.preload=1e-3")]  # fmt: skip
+    cases = [
+        make_params("sim.duration=0.6"),
+        make_params(*SHORT, "gaskets.stiffness=1e6", "gaskets.preload=1e-3"),
+    ]
     for base in cases:
         for mode in ("smooth", "hard"):
             p = base.replace(sim=base.sim.replace(contact=mode))

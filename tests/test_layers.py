@@ -7,10 +7,20 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("sepjax", "optimize")
 # The physics and numerics; they must not import the application layer.
 PHYSICS = {
-    "sepjax.keys", "sepjax._pytree", "sepjax.geometry", "sepjax.params", "sepjax.hydro",
-    "sepjax.kinematics", "sepjax.added_mass", "sepjax.forces", "sepjax.dynamics",
-    "sepjax.metrics", "sepjax.integrate", "sepjax.trim", "sepjax.batch",
-}  # fmt: skip
+    "sepjax.keys",
+    "sepjax._pytree",
+    "sepjax.geometry",
+    "sepjax.params",
+    "sepjax.hydro",
+    "sepjax.kinematics",
+    "sepjax.added_mass",
+    "sepjax.forces",
+    "sepjax.dynamics",
+    "sepjax.metrics",
+    "sepjax.integrate",
+    "sepjax.trim",
+    "sepjax.batch",
+}
 
 
 def modules():
@@ -38,8 +48,11 @@ def project_aliases(tree) -> set[str]:
         if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in PACKAGES:
             names |= {a.asname or a.name for a in node.names}
         elif isinstance(node, ast.Import):
-            names |= {(a.asname or a.name).split(".")[0] for a in node.names
-                      if a.name.split(".")[0] in PACKAGES}  # fmt: skip
+            names |= {
+                (a.asname or a.name).split(".")[0]
+                for a in node.names
+                if a.name.split(".")[0] in PACKAGES
+            }
     return names
 
 
@@ -124,9 +137,13 @@ def outside_uses():
                         a.asname or a.name for a in node.names if a.name.split(".")[0] in PACKAGES
                     }
             for node in ast.walk(tree):
-                if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
-                        and node.value.id in aliases and node.attr.startswith("_")
-                        and not node.attr.startswith("__")):  # fmt: skip
+                if (
+                    isinstance(node, ast.Attribute)
+                    and isinstance(node.value, ast.Name)
+                    and node.value.id in aliases
+                    and node.attr.startswith("_")
+                    and not node.attr.startswith("__")
+                ):
                     found.append(f"{path.name} uses {node.value.id}.{node.attr}")
     return found
 

@@ -22,8 +22,10 @@ def _brute_gap(x_s, y_s, eta2, params, left):
     return float(np.min(float(t.radius) - side * y[inside]))
 
 
-@pytest.mark.parametrize("x_s, y_s, eta2", [(2.0, 0.004, 0.01), (3.0, -0.01, -0.03),
-                                            (4.5, 0.0, 0.05), (1.0, 0.012, -0.002)])  # fmt: skip
+@pytest.mark.parametrize(
+    "x_s, y_s, eta2",
+    [(2.0, 0.004, 0.01), (3.0, -0.01, -0.03), (4.5, 0.0, 0.05), (1.0, 0.012, -0.002)],
+)
 def test_body_gap_is_the_minimum_over_the_whole_body_inside_the_tube(x_s, y_s, eta2):
     # the geometry these stations were chosen for: a 3.49 m tube, 20 mm clearance
     params = make_params("sub.radius=0.25", "tube.radius=0.27", "sub.head_length=2.6")

@@ -48,8 +48,12 @@ def test_final_integer_design_is_within_one_percent_of_the_best_grid_point(w05, 
     # In blocks of the (1, 5) shape and run length the screen compiled for the w05
     # run (stage 2, all J reads, ends before the search does), so the grid reuses
     # that program: 25 blocks of 5 hard-mode designs.
-    blocks = [loop.hard_terms(*(jnp.asarray(a[None, i : i + 5]) for a in (kk, nn, ss)),
-                              setup.search, setup.obj_hard) for i in range(0, len(kk), 5)]  # fmt: skip
+    blocks = [
+        loop.hard_terms(
+            *(jnp.asarray(a[None, i : i + 5]) for a in (kk, nn, ss)), setup.search, setup.obj_hard
+        )
+        for i in range(0, len(kk), 5)
+    ]
     j = np.concatenate([np.asarray(t.objective)[0] for t in blocks])
     valid = np.concatenate([mx.status(t.metrics)[0] for t in blocks]) == mx.OK
     assert j.shape == (125,) and valid.sum() > 30  # 42 of the 125 separate cleanly
@@ -109,8 +113,15 @@ def test_a_non_finite_step_leaves_the_design_and_the_adam_state_unchanged(short_
     state = loop.advance(loop.initial_state(setup), setup, 0.1, 10)  # moments now non-zero
     o = setup.obj_smooth
     bad = ob.Objective(o.weight, o.pitch_ref * np.nan, o.load_ref, o.tau_pitch, o.tau_load)
-    z, opt, t = loop.step(jnp.asarray(state.z), jnp.asarray(state.count), state.opt_state, 0.1,
-                          setup.smooth, bad, setup.bounds)  # fmt: skip
+    z, opt, t = loop.step(
+        jnp.asarray(state.z),
+        jnp.asarray(state.count),
+        state.opt_state,
+        0.1,
+        setup.smooth,
+        bad,
+        setup.bounds,
+    )
     assert not np.isfinite(np.asarray(t.objective)).any()
     np.testing.assert_array_equal(np.asarray(z), state.z)
     leaves = zip(jax.tree_util.tree_leaves(opt), jax.tree_util.tree_leaves(state.opt_state))
@@ -203,8 +214,23 @@ def test_ctrl_c_keeps_the_best_design_and_resume_continues(tmp_path, monkeypatch
 @pytest.mark.slow
 def test_sigkill_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path):
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "optimize", "--weight", "0.5", "--steps", "400",
-           "--checkpoint-every", "2", "--screen", "0", "--out", str(out), "--no-plots", *SETS]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "optimize",
+        "--weight",
+        "0.5",
+        "--steps",
+        "400",
+        "--checkpoint-every",
+        "2",
+        "--screen",
+        "0",
+        "--out",
+        str(out),
+        "--no-plots",
+        *SETS,
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 240
     try:
@@ -267,8 +293,12 @@ def test_objective_png_marks_the_hard_mode_j_of_each_integer_design(tmp_path):
 
     # (weight index, step, J, P/P0, F/F0, k_e, n, Δl): a smooth history at n = 2
     history = [(0, s, 0.6 - 0.01 * s, 0.5, 0.7, 1e6 * (1 + 0.1 * s), 2.0, 2.7) for s in range(5)]
-    marks = [(0, 0.48, "start"), (4, 0.44, "Adam's best"), (4, 0.45, "Adam's last"),
-             (4, 0.435, "final (after the polish, full run)")]  # fmt: skip
+    marks = [
+        (0, 0.48, "start"),
+        (4, 0.44, "Adam's best"),
+        (4, 0.45, "Adam's last"),
+        (4, 0.435, "final (after the polish, full run)"),
+    ]
     fig_j, fig_d = pl.history_plots(tmp_path, history, hard=marks)
     ax = fig_j.axes[0]
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
@@ -296,8 +326,9 @@ def test_the_design_table_narrows_the_uniform_search_box(short_params):
     base = dz.padded(short_params)
     wide = loop.bounds_for(base, DesignTable({}))
     assert wide == dz.Bounds.for_params(base)
-    b = loop.bounds_for(base, DesignTable.read({"count": 12, "stiffness": [1e5, 2e6],
-                                                "min_gap_m": 0.08}))  # fmt: skip
+    b = loop.bounds_for(
+        base, DesignTable.read({"count": 12, "stiffness": [1e5, 2e6], "min_gap_m": 0.08})
+    )
     assert (b.count_min, b.count_max) == (12.0, 12.0)
     assert (b.stiffness_min, b.stiffness_max, b.spacing_min) == (1e5, 2e6, 0.08)
     assert loop.screen_designs(b, 8)[:, 1].tolist() == [12.0] * 9  # one count on the face

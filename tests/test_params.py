@@ -55,8 +55,17 @@ def test_a_step_past_the_rk4_bound_is_refused_with_the_bound():
     # hard contact (the default): ω = 1575 rad/s; smooth contact stiffens it 1.0998 ×
     for mode, bound in (("hard", "0.0018"), ("smooth", "0.00171")):
         with pytest.raises(ConfigError) as e:
-            prepare(Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=0.01", "sim.save_every=1",
-                                       f'sim.contact="{mode}"']))  # fmt: skip
+            prepare(
+                Config.load(
+                    None,
+                    [
+                        "gaskets.stiffness=5e7",
+                        "sim.dt=0.01",
+                        "sim.save_every=1",
+                        f'sim.contact="{mode}"',
+                    ],
+                )
+            )
         msg = str(e.value)
         assert msg.startswith(f"sim.dt = 0.01: must be <= {bound} s for RK4 to stay stable"), mode
         assert "all 20 gaskets" in msg and "\n" not in msg
@@ -75,9 +84,21 @@ def test_the_rk4_bound_separates_stable_from_unstable_steps():
     from sepjax.integrate import simulate
     from sepjax.params import RK4_LIMIT, stiffest_contact
 
-    p, _ = prepare(Config.load(None, ["gaskets.stiffness=5e7", "sim.dt=5e-4", "sim.save_every=1",
-                              'sim.contact="hard"', "sim.duration=1.0", "sub.radius=0.25",
-                              "tube.radius=0.27", "sub.head_length=2.6"]))  # fmt: skip
+    p, _ = prepare(
+        Config.load(
+            None,
+            [
+                "gaskets.stiffness=5e7",
+                "sim.dt=5e-4",
+                "sim.save_every=1",
+                'sim.contact="hard"',
+                "sim.duration=1.0",
+                "sub.radius=0.25",
+                "tube.radius=0.27",
+                "sub.head_length=2.6",
+            ],
+        )
+    )
     omega, _ = stiffest_contact(p)
     bound = RK4_LIMIT / omega
     assert bool(simulate(_with_dt(p, 0.95 * bound)).ok)
@@ -95,8 +116,12 @@ def test_import_changes_no_jax_setting_and_32_bit_mode_fails_with_one_line():
         "from sepjax.params import Params\n"
         "Params()\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       env={k: v for k, v in __import__("os").environ.items() if k != "JAX_ENABLE_X64"})  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={k: v for k, v in __import__("os").environ.items() if k != "JAX_ENABLE_X64"},
+    )
     assert r.returncode == 1
     last = r.stderr.strip().splitlines()[-1]
     assert last.startswith("ValueError: sepjax computes in float64") and "jax_enable_x64" in last
@@ -105,8 +130,11 @@ def test_import_changes_no_jax_setting_and_32_bit_mode_fails_with_one_line():
 def _graded_forms(p):
     g = p.gaskets
     pos = [float(v) for v in np.asarray(g.first + np.arange(20) * g.spacing)]
-    return ("gaskets.stiffness=" + str([float(g.stiffness)] * 20),
-            f"gaskets.stiffness_right={float(g.stiffness)}", "gaskets.positions=" + str(pos))  # fmt: skip
+    return (
+        "gaskets.stiffness=" + str([float(g.stiffness)] * 20),
+        f"gaskets.stiffness_right={float(g.stiffness)}",
+        "gaskets.positions=" + str(pos),
+    )
 
 
 @pytest.mark.slow
@@ -142,13 +170,31 @@ def test_each_wall_and_gasket_carries_its_own_stiffness():
     np.testing.assert_allclose(np.asarray(f_r), 7e5 * np.asarray(c_r), rtol=1e-14)
 
 
-@pytest.mark.parametrize("override, message", [
-    ("gaskets.stiffness=[1e5, 2e5]", "gaskets.stiffness = [100000.0, 200000.0]: must be a number or a list of gaskets.count = 20 values"),
-    ("gaskets.stiffness_right=" + str([5e5] * 19 + [-1.0]), "gaskets.stiffness_right[19] = -1.0: must be > 0 N/m"),
-    ("gaskets.positions=" + str([0.1 * i for i in range(20, 0, -1)]), "gaskets.positions[1] = 1.9000000000000001: must be > gaskets.positions[0]"),
-    ("gaskets.positions=" + str([0.1 + 0.15 * i for i in range(20)]), "gaskets.positions[19] = 2.95: must be <= tube.length"),
-    ("gaskets.positions=[0.1, 0.2, 0.2" + ", 0.5" * 17 + "]", "gaskets.positions[2] = 0.2: must be > gaskets.positions[1]"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        (
+            "gaskets.stiffness=[1e5, 2e5]",
+            "gaskets.stiffness = [100000.0, 200000.0]: must be a number or a list of gaskets.count = 20 values",
+        ),
+        (
+            "gaskets.stiffness_right=" + str([5e5] * 19 + [-1.0]),
+            "gaskets.stiffness_right[19] = -1.0: must be > 0 N/m",
+        ),
+        (
+            "gaskets.positions=" + str([0.1 * i for i in range(20, 0, -1)]),
+            "gaskets.positions[1] = 1.9000000000000001: must be > gaskets.positions[0]",
+        ),
+        (
+            "gaskets.positions=" + str([0.1 + 0.15 * i for i in range(20)]),
+            "gaskets.positions[19] = 2.95: must be <= tube.length",
+        ),
+        (
+            "gaskets.positions=[0.1, 0.2, 0.2" + ", 0.5" * 17 + "]",
+            "gaskets.positions[2] = 0.2: must be > gaskets.positions[1]",
+        ),
+    ],
+)
 def test_bad_per_gasket_lists_are_one_line_naming_the_key_and_index(override, message):
     from sepjax.config import ConfigError
 

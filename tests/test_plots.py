@@ -17,13 +17,23 @@ def arrays():
     q[:, 4] = 0.01 * np.sin(10 * t)  # y_s
     stage = np.where(t < 0.1, 1, np.where(t < 0.45, 2, 3)).astype(np.int8)
     comp = np.abs(np.sin(np.outer(t, np.arange(1, 5)))) * 5e-3
-    return {"t": t, "q": q, "stage": stage, "compression_left": comp, "compression_right": comp,
-            "force_left": 1e3 * t, "force_right": 2e3 * t}  # fmt: skip
+    return {
+        "t": t,
+        "q": q,
+        "stage": stage,
+        "compression_left": comp,
+        "compression_right": comp,
+        "force_left": 1e3 * t,
+        "force_right": 2e3 * t,
+    }
 
 
 def _hlines(ax) -> list[float]:
-    return [line.get_ydata()[0] for line in ax.get_lines()
-            if len(set(line.get_ydata())) == 1 and line.get_linestyle() == ":"]  # fmt: skip
+    return [
+        line.get_ydata()[0]
+        for line in ax.get_lines()
+        if len(set(line.get_ydata())) == 1 and line.get_linestyle() == ":"
+    ]
 
 
 def test_motion_draws_the_walls_and_the_tube_exit(arrays, tmp_path):
@@ -73,14 +83,28 @@ def test_the_papers_tube_motion_figures_draw_the_walls(arrays, tmp_path):
     p = make_params("gaskets.count=4")
     y = np.zeros((len(arrays["t"]), kin.N_STATE))
     y[:, :6] = arrays["q"]  # the positions first (kinematics.positions)
-    tr = SimpleNamespace(t=arrays["t"][None], y=y[None], stage=arrays["stage"][None],
-                         compression_left=arrays["compression_left"][None],
-                         compression_right=arrays["compression_right"][None],
-                         force_left=arrays["force_left"][None], force_right=arrays["force_right"][None])  # fmt: skip
+    tr = SimpleNamespace(
+        t=arrays["t"][None],
+        y=y[None],
+        stage=arrays["stage"][None],
+        compression_left=arrays["compression_left"][None],
+        compression_right=arrays["compression_right"][None],
+        force_left=arrays["force_left"][None],
+        force_right=arrays["force_right"][None],
+    )
     res = SimpleNamespace(trajectory=tr)
     cases = [("1", 4, 5e5)]
-    fig = paper_plots.motion(tmp_path, res, cases, [0], *paper_plots.SUB[:2], "fig10.png",
-                             paper_plots.SUB[2], in_tube=True, params=p)  # fmt: skip
+    fig = paper_plots.motion(
+        tmp_path,
+        res,
+        cases,
+        [0],
+        *paper_plots.SUB[:2],
+        "fig10.png",
+        paper_plots.SUB[2],
+        in_tube=True,
+        params=p,
+    )
     gap = 1e3 * float(p.tube.radius - p.sub.radius)
     axes = dict(zip(paper_plots.SUB[0], fig.axes))
     assert sorted(_hlines(axes["y_s"])) == pytest.approx([-gap, gap])

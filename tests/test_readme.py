@@ -22,6 +22,7 @@ def test_the_readme_has_python_examples():
 @pytest.mark.parametrize("index", range(len(python_blocks())))
 def test_a_readme_python_block_runs_as_written(index, tmp_path):
     code = python_blocks()[index]
-    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
-                       text=True, timeout=600)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600
+    )
     assert r.returncode == 0, f"README python block {index}:\n{code}\n{r.stderr[-3000:]}"

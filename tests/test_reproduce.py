@@ -12,9 +12,15 @@ from sepjax.case import prepare
 from sepjax.config import Config
 
 SETS = [a for s in SHORT for a in ("--set", s)]
-FIGURES = ["fig08_compression.png", "fig09_forces.png", "fig10_sub_motion.png",
-           "fig11_uuv_motion.png", "fig12_max_compression.png", "fig13_sub_lateral.png",
-           "fig14_forces.png"]  # fmt: skip
+FIGURES = [
+    "fig08_compression.png",
+    "fig09_forces.png",
+    "fig10_sub_motion.png",
+    "fig11_uuv_motion.png",
+    "fig12_max_compression.png",
+    "fig13_sub_lateral.png",
+    "fig14_forces.png",
+]
 
 
 def test_regions_split_bottom_middle_top_as_the_issue_says():
@@ -30,12 +36,14 @@ def test_reproduce_writes_every_file(tmp_path):
         assert (out / name).stat().st_size > 0, name
     summary = list(csv.DictReader(open(out / "summary.csv")))
     assert [(r["case"], int(r["count"]), float(r["stiffness"])) for r in summary] == [
-        (c, n, k) for c, n, k in reproduce.CASES]  # fmt: skip
+        (c, n, k) for c, n, k in reproduce.CASES
+    ]
     assert all(r["status"] == "ok" for r in summary)
     t3 = list(csv.DictReader(open(out / "table3.csv")))
     assert list(t3[0]) == ["side", "count", "stiffness", "bottom_mm", "middle_mm", "top_mm"]
     assert [(r["side"], int(r["count"])) for r in t3] == [
-        (s, n) for n in (10, 20, 40) for s in ("left", "right")]  # fmt: skip
+        (s, n) for n in (10, 20, 40) for s in ("left", "right")
+    ]
     # every gasket of the bottom third still carries at least the preload
     assert all(float(r["bottom_mm"]) >= 0.5 - 1e-9 for r in t3)
     report = (out / "report.md").read_text()
@@ -64,9 +72,12 @@ def test_calibrated_sets_show_the_papers_trade_off(config, tmp_path):
     cfg = Config.load(path)
     r = reproduce.run(cfg, tmp_path, progress=False, plots=False)
     holds = {f["claim"]: f["holds"] for f in r["findings"]}
-    for claim in ("the sub-vehicle's pitch falls as k_e rises", "the load rises with k_e",
-                  "stiffer gaskets suppress the UUV's pitching",
-                  "left gaskets' maximum compression grows towards the top of the tube"):  # fmt: skip
+    for claim in (
+        "the sub-vehicle's pitch falls as k_e rises",
+        "the load rises with k_e",
+        "stiffer gaskets suppress the UUV's pitching",
+        "left gaskets' maximum compression grows towards the top of the tube",
+    ):
         assert holds[claim], claim
     assert all(not s["strikes"] for s in r["summaries"])
     params, _ = prepare(cfg)

@@ -47,8 +47,9 @@ def case():
 
 
 def _design(base):
-    return np.array([float(base.gaskets.stiffness), float(base.gaskets.count),
-                     float(base.gaskets.spacing)])  # fmt: skip
+    return np.array(
+        [float(base.gaskets.stiffness), float(base.gaskets.count), float(base.gaskets.spacing)]
+    )
 
 
 @pytest.mark.slow
@@ -59,9 +60,13 @@ def test_zero_width_conditions_give_the_nominal_j(case):
     u = un.parse({"uuv.speed": f"normal:{speed!r}:0"})
     c = robust.conditions(cfg, u, base, 8, 0)
     d = _design(base)
-    values, status, _ = robust.hard_block(np.stack([d, d]), setup.hard,
-                                          robust.scalar_objective(setup.obj_hard), c,
-                                          robust.Measure("cvar", 0.9))  # fmt: skip
+    values, status, _ = robust.hard_block(
+        np.stack([d, d]),
+        setup.hard,
+        robust.scalar_objective(setup.obj_hard),
+        c,
+        robust.Measure("cvar", 0.9),
+    )
     nominal = ob.evaluate(dz.Design(*d), setup.hard, robust.scalar_objective(setup.obj_hard))
     assert np.all(status == 0)
     assert values[0] == pytest.approx(float(nominal.objective), rel=1e-12, abs=1e-12)
@@ -96,9 +101,22 @@ def test_robust_design_beats_the_nominal_optimum_in_the_tail(tmp_path, w05):
     cfg = tmp_path / "case.toml"
     cfg.write_text('[uncertainty]\nseed = 0\nsamples = 8\n"uuv.speed" = "uniform:0.5:2.0"\n')
     out = tmp_path / "r"
-    args = [str(cfg), *sum((["--set", s] for s in SHORT), []), "--weight", "0.5",
-            "--robust", "cvar:0.9", "--nominal", str(w05), "--robust-steps", "3",
-            "--fresh-samples", "32", "--out", str(out)]  # fmt: skip
+    args = [
+        str(cfg),
+        *sum((["--set", s] for s in SHORT), []),
+        "--weight",
+        "0.5",
+        "--robust",
+        "cvar:0.9",
+        "--nominal",
+        str(w05),
+        "--robust-steps",
+        "3",
+        "--fresh-samples",
+        "32",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     r = json.loads((out / "result.json").read_text())
     nominal = json.loads((w05 / "result.json").read_text())
@@ -107,8 +125,10 @@ def test_robust_design_beats_the_nominal_optimum_in_the_tail(tmp_path, w05):
     assert ev["samples"] == 32 and ev["contact"] == "hard"
     robust_p90 = ev["robust_design"]["objective"]["p90"]
     nominal_p90 = ev["nominal_optimum"]["objective"]["p90"]
-    print(f"p90 J on the fresh sample: robust {robust_p90:.5f}, nominal optimum "
-          f"{nominal_p90:.5f}, margin {ev['p90_J_margin']:.5f}")  # fmt: skip
+    print(
+        f"p90 J on the fresh sample: robust {robust_p90:.5f}, nominal optimum "
+        f"{nominal_p90:.5f}, margin {ev['p90_J_margin']:.5f}"
+    )
     assert robust_p90 <= nominal_p90 and ev["p90_J_margin"] >= 0
     assert r["objective"] <= r["nominal_optimum"]["robust_objective"]  # the nominal is a candidate
     for who in ("robust_design", "nominal_optimum"):

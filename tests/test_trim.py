@@ -37,7 +37,13 @@ def test_trim_at_another_speed_and_pitch_balances_the_uuv():
 
 @pytest.mark.slow
 def test_trim_that_cannot_converge_says_so():
-    p = make_params("uuv.cl=[5.0]", "uuv.cd=[0.0]", "uuv.cm=[0.0]", "uuv.alpha=0",
-                    "uuv.thrust=0", "uuv.elevator_moment=0")  # fmt: skip
+    p = make_params(
+        "uuv.cl=[5.0]",
+        "uuv.cd=[0.0]",
+        "uuv.cm=[0.0]",
+        "uuv.alpha=0",
+        "uuv.thrust=0",
+        "uuv.elevator_moment=0",
+    )
     with pytest.raises(ValueError, match="did not converge"):
         trim.solve(p)

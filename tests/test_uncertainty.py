@@ -74,15 +74,27 @@ def test_apply_sets_scales_and_retrims_like_a_config_file():
     """A condition applied to traced params equals the config with those values."""
     cfg = Config.load(None, list(SHORT))
     base, _ = prepare(cfg)
-    u = un.parse({"uuv.speed": "uniform:0.5:2.0", "launch.force": "relative_uniform:-0.1:0.1",
-                  "uuv.pitch": "normal:10:2"})  # fmt: skip
+    u = un.parse(
+        {
+            "uuv.speed": "uniform:0.5:2.0",
+            "launch.force": "relative_uniform:-0.1:0.1",
+            "uuv.pitch": "normal:10:2",
+        }
+    )
     row = {"uuv.speed": 1.7, "launch.force": 0.05, "uuv.pitch": 12.5}
     derived = ("tube.length", "gaskets.spacing", "uuv.volume")
     got = jax.jit(lambda p, r: un.apply(p, u, r, derived, True))(base, row)
-    want, _ = prepare(cfg.with_values(uuv={"speed": 1.7, "pitch": 12.5},
-                                      launch={"force": 145600.0 * 1.05}))  # fmt: skip
-    for key in ("uuv.speed", "uuv.pitch", "launch.force", "uuv.thrust", "uuv.alpha",
-                "uuv.elevator_moment"):  # fmt: skip
+    want, _ = prepare(
+        cfg.with_values(uuv={"speed": 1.7, "pitch": 12.5}, launch={"force": 145600.0 * 1.05})
+    )
+    for key in (
+        "uuv.speed",
+        "uuv.pitch",
+        "launch.force",
+        "uuv.thrust",
+        "uuv.alpha",
+        "uuv.elevator_moment",
+    ):
         k = KeyPath.parse(key)
         assert float(keypath.get(got, k)) == pytest.approx(float(keypath.get(want, k)), rel=1e-10)
 

@@ -59,8 +59,14 @@ print(json.dumps({"small": xla_cpu.small_loops_active(), "y": np.asarray(r.traje
 def test_the_commands_path_gives_the_default_paths_results(short_params):
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", xla_cpu.ENV)}
     # short_params is smooth contact (the richer program); the child is told so
-    out = subprocess.run([sys.executable, "-c", _CHILD, *SHORT, 'sim.contact="smooth"'], env=env, check=True,
-                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, *SHORT, 'sim.contact="smooth"'],
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     child = json.loads(out.stdout.strip().splitlines()[-1])
     assert child["small"]  # the loops ran as one function each
     here = simulate(short_params)
@@ -72,8 +78,17 @@ def test_the_commands_path_gives_the_default_paths_results(short_params):
     )
     assert abs(child["pitch"] / float(here.metrics.pitch_sub) - 1) < 1e-12
     assert abs(child["load"] / float(here.metrics.peak_load) - 1) < 1e-12
-    off = subprocess.run([sys.executable, "-c", "from sepjax import cli, xla_cpu; "
-                          "cli.setup_process(); print(xla_cpu.small_loops_active())"],
-                         env=env | {xla_cpu.ENV: "off"}, check=True, capture_output=True,
-                         text=True, timeout=120)  # fmt: skip
+    off = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "from sepjax import cli, xla_cpu; "
+            "cli.setup_process(); print(xla_cpu.small_loops_active())",
+        ],
+        env=env | {xla_cpu.ENV: "off"},
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert off.stdout.split()[-1] == "False"

@@ -85,11 +85,23 @@ def diffrax_solver(params, ts, *, adaptive: bool, dt=1e-4, rtol=1e-8, atol=1e-10
         for a, b, locked, thrust in segs:
             mask = (ts >= a) & ((ts < b) | (b == ts[-1]))
             save = jnp.asarray(np.append(ts[mask], b) if ts[mask][-1] != b else ts[mask])
-            ctrl = (diffrax.PIDController(rtol=rtol, atol=atol) if adaptive
-                    else diffrax.ConstantStepSize())  # fmt: skip
-            sol = diffrax.diffeqsolve(term, solver, a, b, dt, y, args=(p, jnp.array(locked), jnp.array(thrust)),
-                                      saveat=diffrax.SaveAt(ts=save), stepsize_controller=ctrl,
-                                      max_steps=2_000_000)  # fmt: skip
+            ctrl = (
+                diffrax.PIDController(rtol=rtol, atol=atol)
+                if adaptive
+                else diffrax.ConstantStepSize()
+            )
+            sol = diffrax.diffeqsolve(
+                term,
+                solver,
+                a,
+                b,
+                dt,
+                y,
+                args=(p, jnp.array(locked), jnp.array(thrust)),
+                saveat=diffrax.SaveAt(ts=save),
+                stepsize_controller=ctrl,
+                max_steps=2_000_000,
+            )
             ys = sol.ys
             y = ys[-1]
             outs.append(ys[: int(mask.sum())])

@@ -16,8 +16,39 @@ import numpy as np
 from numba import njit
 
 # indices into the flat parameter vector
-(RHO, G, MU, JU, VU, SU, LU, T, MDE, CMQ, MS, JS, RS, L1, L2, CDC, CDX, XLA, YLA, RLA, LLA,
- KE, D0, F, EPSD, EPSX, FLOOD, FIRST, SPACING, COUNT, NP) = range(31)  # fmt: skip
+(
+    RHO,
+    G,
+    MU,
+    JU,
+    VU,
+    SU,
+    LU,
+    T,
+    MDE,
+    CMQ,
+    MS,
+    JS,
+    RS,
+    L1,
+    L2,
+    CDC,
+    CDX,
+    XLA,
+    YLA,
+    RLA,
+    LLA,
+    KE,
+    D0,
+    F,
+    EPSD,
+    EPSX,
+    FLOOD,
+    FIRST,
+    SPACING,
+    COUNT,
+    NP,
+) = range(31)
 
 
 def pack(params):
@@ -31,18 +62,50 @@ def pack(params):
         params.env,
     )
     p = np.zeros(NP)
-    vals = {RHO: e.rho, G: e.g, MU: u.mass, JU: u.inertia, VU: u.volume, SU: u.ref_area,
-            LU: u.ref_length, T: u.thrust, MDE: u.elevator_moment, CMQ: u.cmq, MS: s.mass,
-            JS: s.inertia, RS: s.radius, L1: s.tail_length, L2: s.head_length, CDC: s.crossflow_cd,
-            CDX: s.axial_cd, XLA: t.x, YLA: t.y, RLA: t.radius, LLA: t.length, KE: g.stiffness,
-            D0: g.preload, F: la.force, EPSD: params.sim.eps_compression,
-            EPSX: params.sim.eps_station, FLOOD: 1.0 if t.flooded else 0.0, FIRST: g.first,
-            SPACING: g.spacing, COUNT: g.count}  # fmt: skip
+    vals = {
+        RHO: e.rho,
+        G: e.g,
+        MU: u.mass,
+        JU: u.inertia,
+        VU: u.volume,
+        SU: u.ref_area,
+        LU: u.ref_length,
+        T: u.thrust,
+        MDE: u.elevator_moment,
+        CMQ: u.cmq,
+        MS: s.mass,
+        JS: s.inertia,
+        RS: s.radius,
+        L1: s.tail_length,
+        L2: s.head_length,
+        CDC: s.crossflow_cd,
+        CDX: s.axial_cd,
+        XLA: t.x,
+        YLA: t.y,
+        RLA: t.radius,
+        LLA: t.length,
+        KE: g.stiffness,
+        D0: g.preload,
+        F: la.force,
+        EPSD: params.sim.eps_compression,
+        EPSX: params.sim.eps_station,
+        FLOOD: 1.0 if t.flooded else 0.0,
+        FIRST: g.first,
+        SPACING: g.spacing,
+        COUNT: g.count,
+    }
     for k, v in vals.items():
         p[k] = float(np.asarray(v))
     nodes, weights = np.polynomial.legendre.leggauss(params.sim.quadrature_nodes)
-    return (p, np.asarray(u.cl, float), np.asarray(u.cd, float), np.asarray(u.cm, float),
-            nodes, weights, int(g.max_count))  # fmt: skip
+    return (
+        p,
+        np.asarray(u.cl, float),
+        np.asarray(u.cd, float),
+        np.asarray(u.cm, float),
+        nodes,
+        weights,
+        int(g.max_count),
+    )
 
 
 @njit(cache=True)
