@@ -766,20 +766,42 @@ def _margin(ev, stat):
     return None if a is None or b is None else float(a - b)
 
 
+def _resumes_graded(a) -> bool:
+    """Whether ``--resume DIR`` names a graded run's folder."""
+    path = None if a.resume is None else a.resume / "run.json"
+    return path is not None and path.is_file() and store.read_json(path).get("layout") == "graded"
+
+
 def _graded(a) -> int:
     """``--layout graded``: one process; the result table on stdout."""
     from optimize import graded
 
-    if a.weight is None:
+    if a.weight is None and a.resume is None:
         raise ConfigError("--weight: required with --layout graded (a number in [0, 1])")
-    if a.robust is not None or a.pareto is not None or a.resume is not None:
-        raise ConfigError(
-            "--layout graded: runs one weight, without --robust, --pareto or --resume yet"
-        )
+    if a.robust is not None or a.pareto is not None:
+        raise ConfigError("--layout graded: runs one weight, without --robust or --pareto yet")
     if not (math.isfinite(a.vibration_weight) and a.vibration_weight >= 0):
         _bad("--vibration-weight", a.vibration_weight, ">= 0")
-    cfg = Config.load(a.config, a.overrides)
-    table = DesignTable.read(cfg.values.get("design"))
+    resume = None
+    if a.resume is not None:
+        out = a.resume
+        s = store.read_json(out / "run.json")
+        cfg = Config.load(out / "config.toml")
+        resume = store.load_graded_checkpoint(out)
+        if a.steps is not None:
+            s["steps"] = a.steps
+    else:
+        cfg = Config.load(a.config, a.overrides)
+        s = {
+            "layout": "graded",
+            "weight": a.weight,
+            "vibration_weight": a.vibration_weight,
+            "steps": a.steps or graded.STEPS,
+            "temperature": a.temperature,
+            "checkpoint_every": a.checkpoint_every,
+            "design": cfg.values.get("design", {}),
+        }
+    table = DesignTable.read(s["design"])
     if isinstance(table.count, tuple):
         raise ConfigError(
             f"design.count = {list(table.count)}: --layout graded needs one "
@@ -788,18 +810,23 @@ def _graded(a) -> int:
     if table.count is not None:
         cfg = cfg.with_values(gaskets={"count": table.count})
     base, _ = prepare(cfg)
-    out = out_dir(a.out, a.force)
-    out.mkdir(parents=True, exist_ok=True)
-    store.write_toml(out / "config.toml", as_run(base))
+    if a.resume is None:
+        out = out_dir(a.out, a.force)
+        out.mkdir(parents=True, exist_ok=True)
+        store.write_toml(out / "config.toml", as_run(base))
+        write_json(out / "run.json", s)
     t0 = time.perf_counter()
     r = graded.run(
         base,
         table,
-        a.weight,
-        vibration_weight=a.vibration_weight,
-        steps=a.steps or graded.STEPS,
-        temperature=a.temperature,
+        s["weight"],
+        vibration_weight=s["vibration_weight"],
+        steps=s["steps"],
+        temperature=s["temperature"],
         progress=True,
+        resume=resume,
+        checkpoint=lambda at: store.save_graded_checkpoint(out, at),
+        checkpoint_every=s["checkpoint_every"],
     )
     graded.write(out, r, plots=not a.no_plots)
     print(graded.report(r))
@@ -823,6 +850,13 @@ def _graded(a) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILED
+    if r.interrupted:
+        print(
+            f"optimize: interrupted; kept the best layout so far; continue with "
+            f"python -m optimize --resume {out}",
+            file=sys.stderr,
+        )
+        return 130
     return 0
 
 
@@ -844,7 +878,7 @@ def main(argv=None) -> int:
             return _evaluate(a)
         if a.resume is None and a.out is not None:
             check_out(a.out, a.force)  # in every process, before any joins the others
-        if a.layout == "graded":
+        if a.layout == "graded" or _resumes_graded(a):
             return _graded(a)
         joined = join(a, "optimize")
         write = not joined or distributed.writes()

@@ -388,6 +388,41 @@ def _bounds_hit(space: Space, lay: Layout) -> list:
     return out
 
 
+@dataclasses.dataclass
+class Progress:
+    """What a graded checkpoint holds: the next step, Adam's z (size,), its state and
+    the multipliers λ (L,), the history and the hard-feasible iterates so far (hard J,
+    step, z), and what the run fixed before its first step."""
+
+    step: int
+    z: np.ndarray
+    opt_state: object
+    lam: np.ndarray
+    history: list
+    best: list
+    k_uniform: float
+    search_steps: int
+    goals: tuple[Goal, Goal]  # hard, smooth
+
+
+def _best_uniform(score, uniform_z, stiffness) -> float:
+    """The best uniform stiffness under the limits at the run's positions [N/m]: a
+    17-point log grid over the bounds, then 7 points around its best feasible one."""
+    lo, hi = stiffness
+    tried = {}
+    for k in np.geomspace(lo, hi, 17):
+        j, g, m = score(jnp.asarray(uniform_z(k)))
+        tried[float(k)] = (float(j), feasible(g, mx.status(m)))
+    ok = [k for k, (j, f) in tried.items() if f and np.isfinite(j)]
+    pick = min(ok, key=lambda k: tried[k][0]) if ok else min(tried, key=lambda k: tried[k][0])
+    for k in np.geomspace(pick / 1.33, pick * 1.33, 7):
+        k = float(np.clip(k, lo, hi))
+        j, g, m = score(jnp.asarray(uniform_z(k)))
+        tried[k] = (float(j), feasible(g, mx.status(m)))
+    ok = [k for k, (j, f) in tried.items() if f and np.isfinite(j)]
+    return min(ok, key=lambda k: tried[k][0]) if ok else pick
+
+
 def run(
     params: Params,
     table: DesignTable,
@@ -399,12 +434,17 @@ def run(
     temperature: float = 0.01,
     search_steps=None,
     progress: bool = False,
+    resume: Progress | None = None,
+    checkpoint=None,
+    checkpoint_every: int = 5,
 ) -> Result:
     """The graded optimisation of ``params`` (the config's own layout, trim solved, exact
     slots, ``table.count`` gaskets) at weight w; J normalised by that layout in each mode.
 
     ``search_steps``: the rollout length of the search (default: the hard baseline's
-    exit plus 5 %); every reported candidate is scored on the full run."""
+    exit plus 5 %); every reported candidate is scored on the full run.
+    ``checkpoint(Progress)`` is called every ``checkpoint_every`` steps and on Ctrl-C;
+    ``resume`` continues from one (the same params, table and settings)."""
     n = int(round(float(params.gaskets.count)))
     limits = table.limits
     x0 = np.asarray(geo.slot_positions(params.gaskets))[:n]
@@ -417,8 +457,12 @@ def run(
         n, float(params.tube.length), stiffness, min_gap, table.vary, tuple(float(v) for v in x0)
     )
     full_hard = with_contact(params, "hard")
-    h0 = goal_for(params, weight, vibration_weight, temperature, "hard")
-    s0 = goal_for(params, weight, vibration_weight, temperature, "smooth", tau=h0.temperature)
+    if resume is not None:
+        h0, s0 = resume.goals
+        search_steps = resume.search_steps
+    else:
+        h0 = goal_for(params, weight, vibration_weight, temperature, "hard")
+        s0 = goal_for(params, weight, vibration_weight, temperature, "smooth", tau=h0.temperature)
     if search_steps is None:
         exit_t = float(_metrics(full_hard, h0.temperature).exit_time)
         every = params.sim.save_every
@@ -439,54 +483,68 @@ def run(
     def uniform_z(k):
         return space.start(np.full(n, k), np.full(n, k), x0)
 
-    lo, hi = stiffness
-    tried = {}
-    for k in np.geomspace(lo, hi, 17):
-        j, g, m = score(jnp.asarray(uniform_z(k)))
-        tried[float(k)] = (float(j), feasible(g, mx.status(m)))
-    ok = [k for k, (j, f) in tried.items() if f and np.isfinite(j)]
-    pick = min(ok, key=lambda k: tried[k][0]) if ok else min(tried, key=lambda k: tried[k][0])
-    for k in np.geomspace(pick / 1.33, pick * 1.33, 7):
-        k = float(np.clip(k, lo, hi))
-        j, g, m = score(jnp.asarray(uniform_z(k)))
-        tried[k] = (float(j), feasible(g, mx.status(m)))
-    ok = [k for k, (j, f) in tried.items() if f and np.isfinite(j)]
-    k_uniform = min(ok, key=lambda k: tried[k][0]) if ok else pick
+    if resume is not None:
+        k_uniform = resume.k_uniform
+    else:
+        k_uniform = _best_uniform(score, uniform_z, stiffness)
     uniform = _candidate(params, space.layout(jnp.asarray(uniform_z(k_uniform))), h0, limits)
 
     step, adam = make_step(space, with_contact(short, "smooth"), s0, limits)
-    z = jnp.asarray(uniform_z(k_uniform))
-    state = adam.init(z)
-    lam = jnp.zeros(len(limits))
-    history, best = [], []  # best: (hard J, step, z) of hard-feasible iterates
+    if resume is None:
+        z = jnp.asarray(uniform_z(k_uniform))
+        at = Progress(
+            0,
+            z,
+            adam.init(z),
+            jnp.zeros(len(limits)),
+            [],
+            [],
+            k_uniform,
+            int(search_steps),
+            (h0, s0),
+        )
+    else:
+        at = resume
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=steps, unit="step", desc="graded", leave=False)
+        bar = tqdm(total=steps, initial=at.step, unit="step", desc="graded", leave=False)
     interrupted = False
     try:
-        for i in range(steps + 1):
-            j_h, g_h, m_h = score(z)
+        for i in range(at.step, steps + 1):
+            j_h, g_h, m_h = score(at.z)
             ok_h = bool(feasible(g_h, mx.status(m_h)) and np.isfinite(float(j_h)))
-            if ok_h:
-                best.append((float(j_h), i, np.asarray(z)))
+            best = at.best + ([(float(j_h), i, np.asarray(at.z))] if ok_h else [])
             row = {"step": i, "hard_objective": float(j_h), "hard_feasible": ok_h}
             if i == steps:
-                history.append(row | {"smooth_objective": None})
+                at = dataclasses.replace(
+                    at,
+                    step=i + 1,
+                    best=best,
+                    history=at.history + [row | {"smooth_objective": None}],
+                )
                 break
             frac = i / max(steps, 1)
             rate = lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * frac)))
-            z, state, lam, j_s, _ = step(z, state, lam, rate)
-            history.append(row | {"smooth_objective": float(j_s)})
+            z, state, lam, j_s, _ = step(at.z, at.opt_state, at.lam, rate)
+            history = at.history + [row | {"smooth_objective": float(j_s)}]
+            at = dataclasses.replace(
+                at, step=i + 1, z=z, opt_state=state, lam=lam, history=history, best=best
+            )
+            if checkpoint is not None and at.step % checkpoint_every == 0:
+                checkpoint(at)
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(hard_J=f"{float(j_h):.4g}")
     except KeyboardInterrupt:
         interrupted = True
+        if checkpoint is not None:
+            checkpoint(at)
     finally:
         if bar is not None:
             bar.close()
+    history, best = at.history, at.best
     # The best few hard-feasible iterates, verified on the full run in order.
     graded = None
     for _, _, zb in sorted(best, key=lambda b: b[0])[:5]:

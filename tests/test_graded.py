@@ -205,3 +205,68 @@ def test_snapping_keeps_the_least_gap_and_the_tube():
         ValueError, match="design.position_step_mm = 1000.0: must be fine enough to fit 20 gaskets"
     ):
         graded.snap(lay, (1e5,), 1.0, space)
+
+
+@pytest.mark.slow
+@pytest.mark.xdist_group("graded")  # the fixture's step program (same [design] keys and vary)
+def test_ctrl_c_keeps_a_checkpoint_and_resume_ends_where_an_unbroken_run_ends(
+    tmp_path, monkeypatch, capsys
+):
+    from optimize import cli
+
+    cfg = tmp_path / "design.toml"
+    cfg.write_text('[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\n')
+    sets = [a for s in SHORT for a in ("--set", s)]
+
+    def main(out, *more):
+        return cli.main(
+            [
+                str(cfg),
+                "--weight",
+                "0.5",
+                "--layout",
+                "graded",
+                "--steps",
+                "3",
+                "--out",
+                str(out),
+                "--no-plots",
+                *sets,
+                *more,
+            ]
+        )
+
+    assert main(tmp_path / "whole") == 0
+    make_step = graded.make_step
+
+    def interrupted_step(*args):
+        step, adam = make_step(*args)
+        calls = [0]
+
+        def step_then_stop(*a):
+            calls[0] += 1
+            if calls[0] == 3:  # Ctrl-C during the third Adam step
+                raise KeyboardInterrupt
+            return step(*a)
+
+        return step_then_stop, adam
+
+    monkeypatch.setattr(graded, "make_step", interrupted_step)
+    broken = tmp_path / "broken"
+    assert main(broken) == 130
+    assert "--resume" in capsys.readouterr().err
+    part = json.loads((broken / "result.json").read_text())
+    assert part["interrupted"] and part["steps"] == 1  # steps 0 and 1 scored, 2 not taken
+    monkeypatch.setattr(graded, "make_step", make_step)
+    assert cli.main(["--resume", str(broken), "--no-plots"]) == 0
+    a = json.loads((tmp_path / "whole" / "result.json").read_text())
+    b = json.loads((broken / "result.json").read_text())
+    assert [h["step"] for h in b["history"]] == [0, 1, 2, 3] and not b["interrupted"]
+    for ha, hb in zip(a["history"], b["history"]):
+        assert hb["hard_objective"] == pytest.approx(ha["hard_objective"], rel=1e-12)
+    np.testing.assert_allclose(
+        b["graded"]["layout"]["stiffness_left"], a["graded"]["layout"]["stiffness_left"], rtol=1e-12
+    )
+    assert b["graded"]["table"]["objective"] == pytest.approx(
+        a["graded"]["table"]["objective"], rel=1e-12
+    )
