@@ -43,6 +43,7 @@ from sepjax.cli import (
     EXIT_USAGE,
     FORCE_HELP,
     check_out,
+    config_args,
     distributed_args,
     join,
     lost,
@@ -63,15 +64,7 @@ def parser() -> argparse.ArgumentParser:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    ap.add_argument("config", nargs="?", help="TOML config file (default: the paper case)")
-    ap.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override one config key (repeatable)",
-    )
+    config_args(ap)
     ap.add_argument("--weight", type=float, help="w in [0, 1]: 1 weighs pitch only, 0 load only")
     ap.add_argument("--steps", type=int, help=f"Adam steps (default {loop.STEPS})")
     ap.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")

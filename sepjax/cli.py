@@ -63,7 +63,8 @@ def setup_process() -> None:
             jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
 
 
-def _common(p: argparse.ArgumentParser):
+def config_args(p: argparse.ArgumentParser):
+    """The CONFIG argument and --set overrides every command takes."""
     p.add_argument("config", nargs="?", help="TOML config file (default: the paper case)")
     p.add_argument(
         "--set",
@@ -136,7 +137,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"sepjax {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="simulate one separation and write its outputs")
-    _common(sim)
+    config_args(sim)
     sim.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
     sim.add_argument("--force", action="store_true", help=FORCE_HELP)
     sim.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
@@ -147,10 +148,10 @@ def parser() -> argparse.ArgumentParser:
         "metric, write nothing",
     )
     tr = sub.add_parser("trim", help="solve the constant-speed trim (MODEL.md §6)")
-    _common(tr)
+    config_args(tr)
     tr.add_argument("--json", action="store_true", help="print JSON")
     sw = sub.add_parser("sweep", help="evaluate a grid or a Monte Carlo batch of configs")
-    _common(sw)
+    config_args(sw)
     sw.add_argument(
         "--grid",
         action="append",
@@ -179,7 +180,7 @@ def parser() -> argparse.ArgumentParser:
     fh.add_argument("--json", action="store_true", help="print JSON with the fit's rms")
     fh.add_argument("--out", type=Path, help="folder for the data-against-fit plot")
     rp = sub.add_parser("reproduce", help="the paper's case studies (§4.2, §4.3), hard mode")
-    _common(rp)
+    config_args(rp)
     rp.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
     rp.add_argument("--force", action="store_true", help=FORCE_HELP)
     rp.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
@@ -192,7 +193,7 @@ def parser() -> argparse.ArgumentParser:
         "and fit.png. The targets file format is in the README and MODEL.md §12.",
     )
     ca.add_argument("targets", type=Path, help="TOML file with [calibrate] and [[target]] tables")
-    _common(ca)
+    config_args(ca)
     ca.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
     ca.add_argument("--force", action="store_true", help=FORCE_HELP)
     ca.add_argument("--no-plots", action="store_true", help="skip fit.png")
@@ -205,7 +206,7 @@ def parser() -> argparse.ArgumentParser:
         "d ln m / d ln p (per unit of p where p is 0 or an angle). Writes sensitivity.csv, "
         "sensitivity.json and a tornado plot per metric (MODEL.md §13).",
     )
-    _common(se)
+    config_args(se)
     se.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
     se.add_argument("--force", action="store_true", help=FORCE_HELP)
     se.add_argument("--json", action="store_true", help="print sensitivity.json to stdout")

@@ -91,9 +91,17 @@ def test_the_reverse_mode_gradient_matches_central_differences(short_params):
 GRADES = (5e4, 1e5, 2e5, 5e5, 1e6, 2e6, 5e6)  # a catalogue [N/m]
 
 
+def _graded_main(cfg, out, *more) -> int:
+    """``python -m optimize CFG --weight 0.5 --layout graded`` on the short case."""
+    from optimize import cli
+
+    sets = [a for s in SHORT for a in ("--set", s)]
+    argv = [str(cfg), "--weight", "0.5", "--layout", "graded", "--out", str(out), "--no-plots"]
+    return cli.main([*argv, *sets, *more])
+
+
 @pytest.fixture(scope="module")
 def graded_run(tmp_path_factory):
-    from optimize import cli
 
     out = tmp_path_factory.mktemp("graded") / "run"
     cfg = out.parent / "design.toml"
@@ -101,22 +109,7 @@ def graded_run(tmp_path_factory):
         '[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\n'
         f"stiffness_grades = {list(GRADES)}\n"
     )
-    sets = [a for s in SHORT for a in ("--set", s)]
-    code = cli.main(
-        [
-            str(cfg),
-            "--weight",
-            "0.5",
-            "--layout",
-            "graded",
-            "--steps",
-            "3",
-            "--out",
-            str(out),
-            "--no-plots",
-            *sets,
-        ]
-    )
+    code = _graded_main(cfg, out, "--steps", "3")
     return code, out
 
 
@@ -164,26 +157,9 @@ def test_a_graded_run_returns_a_hard_feasible_design_that_simulate_reproduces(gr
 @pytest.mark.slow
 @pytest.mark.xdist_group("graded")  # the fixture's programs: only the limit's value differs
 def test_an_infeasible_design_table_exits_non_zero_with_one_line(tmp_path, capsys):
-    from optimize import cli
-
     cfg = tmp_path / "design.toml"  # more than the 20 mm radial gap: no layout can keep it
     cfg.write_text('[design]\nvary = ["stiffness"]\nmin_clearance_mm = 25.0\n')
-    sets = [a for s in SHORT for a in ("--set", s)]
-    code = cli.main(
-        [
-            str(cfg),
-            "--weight",
-            "0.5",
-            "--layout",
-            "graded",
-            "--steps",
-            "1",
-            "--out",
-            str(tmp_path / "run"),
-            "--no-plots",
-            *sets,
-        ]
-    )
+    code = _graded_main(cfg, tmp_path / "run", "--steps", "1")
     assert code == 4
     errors = [x for x in capsys.readouterr().err.splitlines() if x.startswith("optimize: error")]
     assert len(errors) == 1 and "no layout met every [design] constraint" in errors[0]
@@ -216,25 +192,9 @@ def test_ctrl_c_keeps_a_checkpoint_and_resume_ends_where_an_unbroken_run_ends(
 
     cfg = tmp_path / "design.toml"
     cfg.write_text('[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\n')
-    sets = [a for s in SHORT for a in ("--set", s)]
 
     def main(out, *more):
-        return cli.main(
-            [
-                str(cfg),
-                "--weight",
-                "0.5",
-                "--layout",
-                "graded",
-                "--steps",
-                "3",
-                "--out",
-                str(out),
-                "--no-plots",
-                *sets,
-                *more,
-            ]
-        )
+        return _graded_main(cfg, out, "--steps", "3", *more)
 
     assert main(tmp_path / "whole") == 0
     make_step = graded.make_step
