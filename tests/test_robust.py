@@ -129,7 +129,11 @@ def test_robust_design_beats_the_nominal_optimum_in_the_tail(tmp_path, w05):
         f"p90 J on the fresh sample: robust {robust_p90:.5f}, nominal optimum "
         f"{nominal_p90:.5f}, margin {ev['p90_J_margin']:.5f}"
     )
-    assert robust_p90 <= nominal_p90 and ev["p90_J_margin"] >= 0
+    # Able to fail: the robust step must move off the nominal design and beat it in the
+    # tail by a margin (measured: p90 0.925 against 94.2, the nominal n = 2 design strikes
+    # the wall at the slow end of the speed range), not tie it by keeping it.
+    assert r["design"] != r["nominal_optimum"]["design"]
+    assert robust_p90 < 0.5 * nominal_p90 and ev["p90_J_margin"] > 0
     assert r["objective"] <= r["nominal_optimum"]["robust_objective"]  # the nominal is a candidate
     for who in ("robust_design", "nominal_optimum"):
         for m in ("pitch_sub_deg", "peak_load_N"):
