@@ -781,8 +781,9 @@ def _graded(a) -> int:
         s = store.read_json(out / "run.json")
         cfg = Config.load(out / "config.toml")
         resume = store.load_graded_checkpoint(out)
-        if a.steps is not None:
-            s["steps"] = a.steps
+        if a.steps is not None and a.steps != s["steps"]:
+            s["steps"] = a.steps  # the schedule's length from now on, for a later resume too
+            write_json(out / "run.json", s)
     else:
         cfg = Config.load(a.config, a.overrides)
         s = {
@@ -829,6 +830,13 @@ def _graded(a) -> int:
         f"optimize: {r.steps} steps in {time.perf_counter() - t0:.1f} s; wrote {out}/",
         file=sys.stderr,
     )
+    if r.interrupted:
+        print(
+            f"optimize: interrupted; kept the best layout so far; continue with "
+            f"python -m optimize --resume {out}",
+            file=sys.stderr,
+        )
+        return 130
     if r.graded is not None and r.best_params is None:
         print(
             "optimize: error: no catalogue layout near the graded one met every [design] "
@@ -843,13 +851,6 @@ def _graded(a) -> int:
             file=sys.stderr,
         )
         return EXIT_FAILED
-    if r.interrupted:
-        print(
-            f"optimize: interrupted; kept the best layout so far; continue with "
-            f"python -m optimize --resume {out}",
-            file=sys.stderr,
-        )
-        return 130
     return 0
 
 

@@ -7,8 +7,10 @@ A limit is a bound on one summary metric, in that metric's unit
     g = (limit − value)/|limit|   for a lower bound ("min"),
     g = (value − limit)/|limit|   for an upper bound ("max"),
 
-positive where the limit is broken. A design is feasible when every g ≤ 0 in
-hard contact; both optimisers return only feasible designs.
+positive where the limit is broken (1 where the run did not produce the
+metric). A design is feasible when every g ≤ 0 in hard contact: both
+optimisers choose among feasible designs only, and a run that finds none
+says so and exits 4.
 """
 
 from __future__ import annotations
@@ -70,8 +72,7 @@ class DesignTable:
         for k in CONSTRAINTS:
             if k in table:
                 v = table[k]
-                ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                check(f"design.{k}", v, ok, "a finite number")
+                check(f"design.{k}", v, _number(v), "a finite number")
                 limits[k] = float(v)
         stiffness = table.get("stiffness")
         if stiffness is not None:
@@ -153,8 +154,13 @@ def violations(m: mx.Metrics, keys, values) -> jnp.ndarray:
     for i, k in enumerate(keys):
         name, sense = CONSTRAINTS[k]
         v, limit = mx.SCALAR_OF[name](m), values[i]
+        # A metric the run did not produce (no exit: no exit speed) breaks its limit by
+        # one unit; the value is replaced first, so no NaN reaches a gradient.
+        there = jnp.isfinite(v)
+        v = jnp.where(there, v, limit)
         scale = jnp.maximum(jnp.abs(limit), 1e-12)
-        out.append((limit - v) / scale if sense == "min" else (v - limit) / scale)
+        g = (limit - v) / scale if sense == "min" else (v - limit) / scale
+        out.append(jnp.where(there, g, 1.0))
     return jnp.stack(out) if out else jnp.zeros(0)
 
 

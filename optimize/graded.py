@@ -196,8 +196,7 @@ def make_score(space: Space, params: Params, goal: Goal, limits: dict):
 
     @jax.jit
     def score(z, values):
-        m = rollout(apply(params, space.layout(z)), temperature=goal.temperature).metrics
-        return goal.value(m), violations(m, keys, values), m
+        return _scored(apply(params, space.layout(z)), goal, keys, values)
 
     values = jnp.asarray(list(limits.values()), jnp.float64)
     return lambda z: score(z, values)
@@ -209,11 +208,15 @@ def make_layout_score(params: Params, goal: Goal, limits: dict):
 
     @jax.jit
     def score(lay, values):
-        m = rollout(apply(params, lay), temperature=goal.temperature).metrics
-        return goal.value(m), violations(m, keys, values), m
+        return _scored(apply(params, lay), goal, keys, values)
 
     values = jnp.asarray(list(limits.values()), jnp.float64)
     return lambda lay: score(Layout(*(jnp.asarray(v, jnp.float64) for v in lay)), values)
+
+
+def _scored(params: Params, goal: Goal, keys, values):
+    m = rollout(params, temperature=goal.temperature).metrics
+    return goal.value(m), violations(m, keys, values), m
 
 
 # ---------------------------------------------------------------- the catalogue
@@ -221,6 +224,11 @@ def make_layout_score(params: Params, goal: Goal, limits: dict):
 # Passes of the rounding's coordinate search over the catalogue (each tries every
 # variable one grade or one position step each way).
 ROUNDING_PASSES = 2
+
+
+def _cell_bounds(space: Space, step: float) -> tuple[int, int]:
+    """On a grid of ``step`` [m]: the least gap in cells, and the top cell in the tube."""
+    return math.ceil(space.min_gap / step - 1e-9), math.floor(space.tube_length / step + 1e-9)
 
 
 def snap(lay: Layout, grades, step: float | None, space: Space):
@@ -237,10 +245,7 @@ def snap(lay: Layout, grades, step: float | None, space: Space):
 
     cells = None
     if step is not None and "positions" in space.vary:
-        gap, top = (
-            math.ceil(space.min_gap / step - 1e-9),
-            math.floor(space.tube_length / step + 1e-9),
-        )
+        gap, top = _cell_bounds(space, step)
         cells = np.rint(np.asarray(lay.positions) / step).astype(int)
         for i in range(1, space.n):
             cells[i] = max(cells[i], cells[i - 1] + gap)
@@ -285,8 +290,7 @@ def round_to_catalogue(lay: Layout, grades, step, space: Space, evaluate):
         return (1, float(np.max(g, initial=0.0)) if int(mx.status(m)) == mx.OK else math.inf)
 
     best = key(left, right, cells)
-    gap = None if cells is None else math.ceil(space.min_gap / step - 1e-9)
-    top = None if cells is None else math.floor(space.tube_length / step + 1e-9)
+    gap, top = (None, None) if cells is None else _cell_bounds(space, step)
     for _ in range(ROUNDING_PASSES):
         moved = False
         searched = [] if grades is None else [left, right]
@@ -653,7 +657,8 @@ def report(r: Result) -> str:
 
 
 def write(out, r: Result, *, plots: bool = True) -> None:
-    """result.json, history.csv, best.toml (the verified layout, runnable) and layout.png."""
+    """result.json, best.toml (the verified layout, runnable), layout.png and
+    envelopes.png."""
     from pathlib import Path
 
     from optimize import store
@@ -665,6 +670,8 @@ def write(out, r: Result, *, plots: bool = True) -> None:
     if r.best_params is not None:
         store.write_toml(out / "best.toml", as_run(r.best_params))
     if plots:
-        from optimize.plots import layout_figure
+        from optimize.plots import envelope_figure, layout_figure
 
         layout_figure(out / "layout.png", r)
+        if r.graded is not None:
+            envelope_figure(out / "envelopes.png", r)

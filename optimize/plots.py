@@ -148,3 +148,35 @@ def layout_figure(path: Path, r):
     axs[2].legend(fontsize=8)
     save_figure(fig, path)
     return fig
+
+
+def envelope_figure(path: Path, r):
+    """envelopes.png: each gasket's largest compression [mm] and its peak force
+    k_i · δ_max,i [kN] (hard contact, full run) against its height, left and right
+    walls, for the best uniform, the graded and (with a catalogue) the catalogue
+    layout. ``r`` is a ``graded.Result``."""
+    plt = _plt()
+    fig, axs = plt.subplots(2, 2, figsize=(11, 7), sharex=True, layout="constrained")
+    shown = (
+        ("best uniform", r.uniform, "s--"),
+        ("graded", r.graded, "o-"),
+        ("catalogue", r.rounded, "x:"),
+    )
+    for col, side in enumerate(("left", "right")):
+        for name, c, style in shown:
+            if c is None:
+                continue
+            x = np.asarray(c.layout["positions"])
+            comp = np.asarray(c.metrics[f"max_compression_{side}_mm"])
+            k = np.asarray(c.layout[f"stiffness_{side}"])
+            axs[0, col].plot(x, comp, style, ms=4, label=name)
+            axs[1, col].plot(x, k * comp / 1e6, style, ms=4, label=name)  # N/m · mm → kN
+        axs[0, col].set(title=f"{side} wall", ylabel="largest compression [mm]")
+        axs[1, col].set(
+            xlabel="gasket height above the tube bottom [m]", ylabel="peak gasket force k·δ [kN]"
+        )
+        for ax in axs[:, col]:
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+    save_figure(fig, path)
+    return fig

@@ -129,7 +129,7 @@ def save_graded_checkpoint(out: Path, at) -> None:
         ),
         best_objective=np.asarray([b[0] for b in at.best], np.float64),
         best_step=np.asarray([b[1] for b in at.best], np.int64),
-        best_z=np.asarray([b[2] for b in at.best], np.float64).reshape(len(at.best), -1),
+        best_z=np.asarray([b[2] for b in at.best], np.float64).reshape(len(at.best), np.size(at.z)),
         k_uniform=np.asarray(at.k_uniform),
         search_steps=np.asarray(at.search_steps),
         goals=np.asarray([_goal_row(g) for g in at.goals]),

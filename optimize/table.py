@@ -46,7 +46,8 @@ def lines(cols: list[tuple[str, dict | None]]) -> list[str]:
 def constraint_lines(rows: list[dict]) -> list[str]:
     """One line per [design] limit: its value, whether it holds and whether it is active."""
     return [
-        f"  design.{row['key']} = {row['limit']:g}: {row['value']:.4g} "
+        f"  design.{row['key']} = {row['limit']:g}: "
+        f"{'n/a' if row['value'] is None else format(row['value'], '.4g')} "
         f"({'holds' if row['satisfied'] else 'VIOLATED'}, {'active' if row['active'] else 'slack'})"
         for row in rows
     ]

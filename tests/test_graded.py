@@ -213,7 +213,7 @@ def test_ctrl_c_keeps_a_checkpoint_and_resume_ends_where_an_unbroken_run_ends(
 
     monkeypatch.setattr(graded, "make_step", interrupted_step)
     broken = tmp_path / "broken"
-    assert main(broken) == 130
+    assert main(broken, "--checkpoint-every", "1") == 130  # checkpoints at steps 1, 2, Ctrl-C
     assert "--resume" in capsys.readouterr().err
     part = json.loads((broken / "result.json").read_text())
     assert part["interrupted"] and part["steps"] == 1  # steps 0 and 1 scored, 2 not taken
@@ -230,3 +230,19 @@ def test_ctrl_c_keeps_a_checkpoint_and_resume_ends_where_an_unbroken_run_ends(
     assert b["graded"]["table"]["objective"] == pytest.approx(
         a["graded"]["table"]["objective"], rel=1e-12
     )
+
+
+def test_a_metric_the_run_did_not_produce_breaks_its_limit_without_a_nan():
+    import jax
+
+    from sepjax import metrics as mx
+
+    def g_of(speed):
+        fields = {f: jnp.asarray(1.0) for f in mx.Metrics._fields}
+        m = mx.Metrics(**(fields | {"exit_speed": speed}))
+        return constraints.violations(m, ("min_exit_speed_mps",), jnp.asarray([6.0]))[0]
+
+    assert float(g_of(jnp.asarray(3.0))) == pytest.approx(0.5)  # (6 − 3)/6
+    assert float(g_of(jnp.asarray(jnp.nan))) == 1.0  # no exit: broken by one unit
+    assert float(jax.grad(g_of)(jnp.asarray(jnp.nan))) == 0.0  # and no NaN in its gradient
+    assert float(jax.grad(g_of)(jnp.asarray(3.0))) == pytest.approx(-1 / 6)

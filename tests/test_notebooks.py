@@ -13,6 +13,7 @@ EXPECT = {
     "02_gradient_design.py": (["finite difference", "hard-mode J"], 1),
     "03_batch_tradeoff.py": (["runs;", "valid separations;", "'strike':", "deg,"], 1),
     "04_robust_design.py": (["the largest elasticity is", "p90 margin", "across"], 2),
+    "05_graded_design.py": (["graded over best uniform", "the catalogue over graded"], 2),
 }
 
 

@@ -72,6 +72,11 @@ def test_a_graded_checkpoint_restores_the_progress(tmp_path):
         9590,
         (goal, goal.__class__(**{**goal.__dict__, "weight": 1.0})),
     )
+    # before the first feasible iterate there is no best yet
+    store.save_graded_checkpoint(
+        tmp_path, graded.Progress(1, z, opt, jnp.zeros(2), history[:1], [], 9.8e5, 9590, at.goals)
+    )
+    assert store.load_graded_checkpoint(tmp_path).best == []
     store.save_graded_checkpoint(tmp_path, at)
     back = store.load_graded_checkpoint(tmp_path)
     assert (back.step, back.k_uniform, back.search_steps) == (2, 9.8e5, 9590)
