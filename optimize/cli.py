@@ -780,7 +780,7 @@ def _graded(a) -> int:
         out = a.resume
         s = store.read_json(out / "run.json")
         cfg = Config.load(out / "config.toml")
-        resume = store.load_graded_checkpoint(out)
+        resume = graded.load_checkpoint(out)
         if a.steps is not None and a.steps != s["steps"]:
             s["steps"] = a.steps  # the schedule's length from now on, for a later resume too
             write_json(out / "run.json", s)
@@ -819,7 +819,7 @@ def _graded(a) -> int:
         temperature=s["temperature"],
         progress=True,
         resume=resume,
-        checkpoint=lambda at: store.save_graded_checkpoint(out, at),
+        checkpoint=lambda at: graded.save_checkpoint(out, at),
         checkpoint_every=s["checkpoint_every"],
     )
     graded.write(out, r, plots=not a.no_plots)

@@ -16,9 +16,7 @@ import json
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-import optax
 import tomli_w
 
 from optimize.loop import HISTORY_COLUMNS, State
@@ -107,80 +105,4 @@ def load_checkpoint(out: Path, template: State, *, pareto_weights=None) -> State
         data["best_objective"],
         history,
         data["start"],
-    )
-
-
-def save_graded_checkpoint(out: Path, at) -> None:
-    """checkpoint.npz of a graded run (a ``graded.Progress``), written atomically."""
-    leaves = jax.tree_util.tree_leaves(at.opt_state)
-    arrays = {f"opt_{i}": np.asarray(a) for i, a in enumerate(leaves)}
-    h = at.history
-    arrays.update(
-        layout=np.asarray("graded"),
-        step=np.asarray(at.step),
-        z=np.asarray(at.z),
-        lam=np.asarray(at.lam),
-        history_step=np.asarray([r["step"] for r in h], np.int64),
-        history_hard=np.asarray([r["hard_objective"] for r in h], np.float64),
-        history_feasible=np.asarray([r["hard_feasible"] for r in h], bool),
-        history_smooth=np.asarray(
-            [np.nan if r["smooth_objective"] is None else r["smooth_objective"] for r in h],
-            np.float64,
-        ),
-        best_objective=np.asarray([b[0] for b in at.best], np.float64),
-        best_step=np.asarray([b[1] for b in at.best], np.int64),
-        best_z=np.asarray([b[2] for b in at.best], np.float64).reshape(len(at.best), np.size(at.z)),
-        k_uniform=np.asarray(at.k_uniform),
-        search_steps=np.asarray(at.search_steps),
-        goals=np.asarray([_goal_row(g) for g in at.goals]),
-    )
-    atomic_write(out / "checkpoint.npz", lambda f: np.savez(f, **arrays))
-
-
-def _goal_row(g) -> list[float]:
-    return [g.weight, g.vibration_weight, g.pitch_ref, g.load_ref, g.vibration_ref, *g.temperature]
-
-
-def load_graded_checkpoint(out: Path):
-    """The ``graded.Progress`` in ``out``/checkpoint.npz. A one-line ValueError when it
-    is missing or not a graded run's."""
-    from optimize.graded import Goal, Progress
-
-    if not (out / "checkpoint.npz").is_file():
-        raise ValueError(f"--resume {out}: no checkpoint.npz there (a run stopped before step 1)")
-    with np.load(out / "checkpoint.npz") as f:
-        d = {k: f[k] for k in f.files}
-    if str(d.get("layout", "")) != "graded":
-        raise ValueError(f"{out}/checkpoint.npz: not a graded run's checkpoint")
-    treedef = jax.tree_util.tree_structure(optax.scale_by_adam().init(jnp.zeros_like(d["z"])))
-    opt_state = jax.tree_util.tree_unflatten(
-        treedef, [d[f"opt_{i}"] for i in range(treedef.num_leaves)]
-    )
-    history = [
-        {
-            "step": int(s),
-            "hard_objective": float(j),
-            "hard_feasible": bool(ok),
-            "smooth_objective": None if np.isnan(v) else float(v),
-        }
-        for s, j, ok, v in zip(
-            d["history_step"], d["history_hard"], d["history_feasible"], d["history_smooth"]
-        )
-    ]
-    best = [
-        (float(j), int(s), z) for j, s, z in zip(d["best_objective"], d["best_step"], d["best_z"])
-    ]
-    goals = tuple(
-        Goal(*(float(v) for v in row[:5]), (float(row[5]), float(row[6]))) for row in d["goals"]
-    )
-    return Progress(
-        int(d["step"]),
-        d["z"],
-        opt_state,
-        d["lam"],
-        history,
-        best,
-        float(d["k_uniform"]),
-        int(d["search_steps"]),
-        goals,
     )

@@ -73,12 +73,12 @@ def test_a_graded_checkpoint_restores_the_progress(tmp_path):
         (goal, goal.__class__(**{**goal.__dict__, "weight": 1.0})),
     )
     # before the first feasible iterate there is no best yet
-    store.save_graded_checkpoint(
+    graded.save_checkpoint(
         tmp_path, graded.Progress(1, z, opt, jnp.zeros(2), history[:1], [], 9.8e5, 9590, at.goals)
     )
-    assert store.load_graded_checkpoint(tmp_path).best == []
-    store.save_graded_checkpoint(tmp_path, at)
-    back = store.load_graded_checkpoint(tmp_path)
+    assert graded.load_checkpoint(tmp_path).best == []
+    graded.save_checkpoint(tmp_path, at)
+    back = graded.load_checkpoint(tmp_path)
     assert (back.step, back.k_uniform, back.search_steps) == (2, 9.8e5, 9590)
     assert back.history == history and back.goals == at.goals
     np.testing.assert_array_equal(back.z, np.asarray(z))
@@ -92,4 +92,4 @@ def test_a_graded_checkpoint_restores_the_progress(tmp_path):
         tmp_path, loop.State(1, z2, np.array([2.0]), o2, z2, np.array([1.0]), [], z2)
     )
     with pytest.raises(ValueError, match="not a graded run's checkpoint"):
-        store.load_graded_checkpoint(tmp_path)
+        graded.load_checkpoint(tmp_path)
