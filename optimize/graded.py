@@ -188,8 +188,13 @@ def make_step(space: Space, params: Params, goal: Goal, limits: dict):
         lam = jnp.where(ok, jax.nn.relu(lam + RHO * g), lam)
         return jnp.where(ok, z - lr * upd, z), new, lam, j, g
 
-    values = jnp.asarray(list(limits.values()), jnp.float64)
+    values = _limit_values(limits)
     return (lambda z, state, lam, lr: step(z, state, lam, lr, values)), adam
+
+
+def _limit_values(limits: dict) -> jnp.ndarray:
+    """The limits' values (L,), passed to a program as data."""
+    return jnp.asarray(list(limits.values()), jnp.float64)
 
 
 def make_score(space: Space, params: Params, goal: Goal, limits: dict):
@@ -200,7 +205,7 @@ def make_score(space: Space, params: Params, goal: Goal, limits: dict):
     def score(z, values):
         return _scored(apply(params, space.layout(z)), goal, keys, values)
 
-    values = jnp.asarray(list(limits.values()), jnp.float64)
+    values = _limit_values(limits)
     return lambda z: score(z, values)
 
 
@@ -212,7 +217,7 @@ def make_layout_score(params: Params, goal: Goal, limits: dict):
     def score(lay, values):
         return _scored(apply(params, lay), goal, keys, values)
 
-    values = jnp.asarray(list(limits.values()), jnp.float64)
+    values = _limit_values(limits)
     return lambda lay: score(Layout(*(jnp.asarray(v, jnp.float64) for v in lay)), values)
 
 
@@ -279,7 +284,7 @@ def round_to_catalogue(lay: Layout, grades, step, space: Space, evaluate):
     positions where ``grades`` is None), keep a move when
     it betters the key (feasible first, then hard J; infeasible ones by their worst
     violation), ROUNDING_PASSES passes. ``evaluate(Layout)`` → (J, g, Metrics).
-    Returns (Layout, whether it is feasible on the search, evaluations made)."""
+    Returns (Layout, evaluations made); the caller verifies it on the full run."""
     left, right, cells = snap(lay, grades, step, space)
     count = [0]
 
@@ -315,7 +320,7 @@ def round_to_catalogue(lay: Layout, grades, step, space: Space, evaluate):
                         arr[i] = trial[i]
         if not moved:
             break
-    return catalogue_layout(grades, left, right, cells, step, space), best[0] == 0, count[0]
+    return catalogue_layout(grades, left, right, cells, step, space), count[0]
 
 
 # ---------------------------------------------------------------- the command's parts
@@ -563,9 +568,7 @@ def run(
     catalogue = grades is not None or table.position_step is not None
     if graded is not None and catalogue:
         evaluate = make_layout_score(with_contact(short, "hard"), h0, limits)
-        final, _, evaluations = round_to_catalogue(
-            final, grades, table.position_step, space, evaluate
-        )
+        final, evaluations = round_to_catalogue(final, grades, table.position_step, space, evaluate)
         rounded = _candidate(params, final, h0, limits)
         if not rounded.feasible:
             final = None

@@ -47,11 +47,6 @@ class Objective:
     limit_keys: tuple = static(())
     limit_values: object = ()
 
-    @property
-    def limits(self) -> dict:
-        """{key: limit} of a concrete, unbatched Objective."""
-        return {k: float(v) for k, v in zip(self.limit_keys, np.ravel(self.limit_values))}
-
     def __post_init__(self):
         if isinstance(self.weight, jax.core.Tracer):
             return
