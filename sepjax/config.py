@@ -328,9 +328,9 @@ def _shown_default(k: Key, raw) -> str:
         return f'`"{raw}"`'
     if k.kind == BOOL:
         return "true" if raw else "false"
-    if k.kind == LIST:
-        return "[" + ", ".join(f"{float(c):g}" for c in raw) + "]"
     if raw is None:
         return "none"
+    if k.kind == LIST:
+        return "[" + ", ".join(f"{float(c):g}" for c in raw) + "]"
     v = math.degrees(raw) if k.degrees else raw
     return f"{float(v):g}"

@@ -31,6 +31,7 @@ class Switches(NamedTuple):
     locked: jnp.ndarray  # stage 1: sub-vehicle locked in the tube
     thrust: jnp.ndarray  # launch thrust acts
     latched: jnp.ndarray  # stage 3: tail has left the tube; tube forces off
+    force: jnp.ndarray | None = None  # the step's thrust [N]; None: launch.force
 
 
 class Aux(NamedTuple):
@@ -96,7 +97,7 @@ def interaction(q, params, switches: Switches, smooth: bool):
     g_force_c, g_moment_sub, g_moment_uuv = fz.gasket_resultant(f_l, f_r, x_s, x_i, params)
 
     thrust_on = jnp.where(switches.thrust & ~switches.latched, 1.0, 0.0)
-    t_force_c, t_point_c = fz.launch_thrust(x_s, y_s, eta2, params)
+    t_force_c, t_point_c = fz.launch_thrust(x_s, y_s, eta2, params, switches.force)
     t_force_c = t_force_c * thrust_on
     t_point_b = jnp.stack([params.tube.x, params.tube.y]) + geo.c_to_b(t_point_c)
     t_moment_uuv = geo.cross(t_point_b, -geo.c_to_b(t_force_c))

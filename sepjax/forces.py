@@ -66,10 +66,11 @@ def uuv_buoyancy(eta1, params):
     return mag * jnp.stack([jnp.sin(eta1), jnp.cos(eta1)])
 
 
-def launch_thrust(x_s, y_s, eta2, params):
-    """Thrust f along x_D on the sub-vehicle, in C, and its point (the tail centre) in C."""
+def launch_thrust(x_s, y_s, eta2, params, force=None):
+    """Thrust f along x_D on the sub-vehicle, in C, and its point (the tail centre) in C;
+    ``force`` [N] where the profile sets it, else launch.force."""
     c2, s2 = jnp.cos(eta2), jnp.sin(eta2)
-    f = params.launch.force
+    f = params.launch.force if force is None else force
     l1 = params.sub.tail_length
     return f * jnp.stack([c2, s2]), jnp.stack([x_s - l1 * c2, y_s - l1 * s2])
 

@@ -100,18 +100,24 @@ def launch_steps(params):
     """Step indices where the lock releases and the thrust ends (§7)."""
     dt = params.sim.dt
     k0 = jnp.round(params.launch.time / dt)
-    k1 = jnp.round((params.launch.time + params.launch.duration) / dt)
+    k1 = jnp.round((params.launch.time + params.launch.push) / dt)
     return k0, k1
 
 
 def switches_at(k, y, latched, params) -> Switches:
-    """Switches for the step that starts at index k in state y."""
+    """Switches for the step that starts at index k in state y. A piecewise thrust
+    holds its value at the step's midpoint through the step (exact impulse where the
+    knots fall on steps; MODEL.md §4.4)."""
     k0, k1 = launch_steps(params)
     locked = k < k0
     thrust = (k >= k0) & (k < k1)
     p = kin.pose(y)
     tail = geo.tail_station(p.x_s, p.eta2, params)
-    return Switches(locked, thrust, latched | (~locked & (tail >= params.tube.length)))
+    latched = latched | (~locked & (tail >= params.tube.length))
+    if params.launch.profile == "constant":
+        return Switches(locked, thrust, latched)
+    force = params.launch.thrust_at((k - k0 + 0.5) * params.sim.dt)
+    return Switches(locked, thrust, latched, force)
 
 
 # Each vector field as one traced function: an RK4 step calls it four times (the

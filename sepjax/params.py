@@ -540,12 +540,44 @@ class Gaskets(_Leaves):
                 )
 
 
+LAUNCH_PROFILES = ("constant", "piecewise")
+
+
 @pytree_dataclass
 class Launch(_Leaves):
-    """Launch thrust f [N] acting for ``duration`` t_h [s] from ``time`` t_0 [s]."""
+    """Launch thrust from ``time`` t_0 [s]: ``force`` f [N] for ``duration`` t_h [s]
+    (``profile`` "constant"), or linear between knots ``(times, forces)`` [s, N],
+    times from t_0 (``profile`` "piecewise"; the push ends at the last knot)."""
 
     SECTION = "launch"
     TITLE = "the launch thrust"
+    profile: str = key(
+        "constant",
+        kind=STR,
+        static=True,
+        doc='`"constant"` (`force` for `duration`) or `"piecewise"` (linear between '
+        "the knots `times`, `forces`; MODEL.md §4.4)",
+        source="paper, Table 2 (constant)",
+    )
+    times: tuple | None = key(
+        None,
+        "s",
+        kind=LIST,
+        range=NONNEGATIVE,
+        doc="piecewise knots' times after t_0, increasing from 0; the last ends the push "
+        "(it replaces `duration`)",
+        source="—",
+        symbol="t_j",
+    )
+    forces: tuple | None = key(
+        None,
+        "N",
+        kind=LIST,
+        range=NONNEGATIVE,
+        doc="the thrust at each of `times`",
+        source="—",
+        symbol="f_j",
+    )
     force: float = key(
         145600.0,
         "N",
@@ -560,6 +592,73 @@ class Launch(_Leaves):
     time: float = key(
         0.5, "s", range=NONNEGATIVE, doc="t_0, end of stage 1", source="assumed", symbol="t_0"
     )
+
+    def __post_init__(self):
+        if self.profile == "piecewise" and self.times is not None:
+            t = np.asarray(self.times, np.float64)
+            if t.ndim == 1 and t.size >= 2 and _is_concrete(t):
+                object.__setattr__(self, "duration", np.float64(t[-1]))
+        super().__post_init__()
+
+    def checks(self):
+        check(
+            "launch.profile",
+            self.profile,
+            self.profile in LAUNCH_PROFILES,
+            "'constant' or 'piecewise'",
+        )
+        given = [n for n in ("times", "forces") if getattr(self, n) is not None]
+        if self.profile == "constant":
+            for name in given:
+                check(
+                    f"launch.{name}",
+                    getattr(self, name),
+                    False,
+                    'given only with launch.profile = "piecewise"',
+                )
+            return
+        for name in ("times", "forces"):
+            check(
+                f"launch.{name}",
+                getattr(self, name),
+                name in given,
+                'a list of knots where launch.profile = "piecewise"',
+            )
+        t, f = np.asarray(self.times), np.asarray(self.forces)
+        check("launch.times", t, t.ndim == 1 and t.size >= 2, "a list of at least two knots")
+        check(
+            "launch.forces",
+            f,
+            f.shape == t.shape,
+            f"a list of {t.size} values, one per launch.times knot",
+        )
+        check("launch.times[0]", t[0], t[0] == 0.0, "0 (the first knot is the release, t_0)")
+        for i in np.flatnonzero(np.diff(t) <= 0):
+            check(
+                f"launch.times[{i + 1}]",
+                t[i + 1],
+                False,
+                f"> launch.times[{i}] = {t[i]:g} s (knot times increase)",
+            )
+
+    @property
+    def push(self):
+        """The push's length [s]: the last knot's time, or ``duration``."""
+        return self.times[-1] if self.profile == "piecewise" else self.duration
+
+    @property
+    def impulse(self):
+        """∫ f dt over the push [N s]."""
+        if self.profile == "piecewise":
+            t, f = self.times, self.forces
+            return jnp.sum(0.5 * (f[1:] + f[:-1]) * (t[1:] - t[:-1]))
+        return self.force * self.duration
+
+    def thrust_at(self, s):
+        """The thrust [N] at ``s`` [s] after t_0 (inside the push)."""
+        if self.profile == "piecewise":
+            return jnp.interp(s, self.times, self.forces)
+        return self.force
 
 
 @pytree_dataclass
@@ -866,6 +965,15 @@ class Params:
             bool(np.all(self.launch.time < self.sim.duration)),
             f"< sim.duration = {self.sim.duration:g} s",
         )
+        if self.launch.profile == "piecewise":
+            last = len(self.launch.times) - 1
+            check(
+                f"launch.times[{last}]",
+                self.launch.duration,
+                bool(np.all(self.launch.time + self.launch.duration <= self.sim.duration + 1e-12)),
+                f"<= sim.duration - launch.time = {self.sim.duration - self.launch.time:g} s "
+                "(the push ends inside the run)",
+            )
         omega, n = stiffest_contact(self)
         bound = RK4_LIMIT / omega if omega > 0 else np.inf
         check(

@@ -118,8 +118,9 @@ def test_schema_validation_and_as_run_come_from_one_declaration_per_key():
         assert extra == set(getattr(cls, "EXTRA_KEYS", {}))
     written = as_run(prepare(Config.load(None))[0])
     # every key but the table path, the slot count where it is the count's own, and the
-    # graded layout's optional lists where they are not given
+    # graded layout's and the shaped launch's optional lists where they are not given
     unset = {"normal_coefficient_table", "max_count", "stiffness_right", "positions"}
+    unset |= {"times", "forces"}
     assert {s: set(t) for s, t in written.items()} == {s: set(t) - unset for s, t in SCHEMA.items()}
     padded = as_run(prepare(Config.load(None, ["gaskets.max_count=40"]))[0])
     assert padded["gaskets"]["max_count"] == 40
