@@ -4,6 +4,7 @@ free positions under the constraints of the config's [design] table.
 
 python -m optimize [CONFIG] --weight W --steps N --out DIR [--set section.key=value ...]
 python -m optimize [CONFIG] --weight W --layout graded [--vibration-weight V] --out DIR
+python -m optimize [CONFIG] --weight W --launch shaped [--layout graded] --out DIR
 python -m optimize [CONFIG] --weight W --evaluate [--design stiffness=..,count=..,spacing=..] [--json]
 python -m optimize [CONFIG] --pareto K --steps N --out DIR
 python -m optimize --resume DIR [--steps N]
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -115,6 +117,15 @@ def parser() -> argparse.ArgumentParser:
         default="uniform",
         help="uniform: one k_e, n and spacing (default); graded: a stiffness per "
         "gasket and per wall, and the positions, under CONFIG's [design] table",
+    )
+    ap.add_argument(
+        "--launch",
+        choices=("constant", "shaped"),
+        default="constant",
+        help="constant: CONFIG's launch thrust (default); shaped: the knot forces of a "
+        "piecewise-linear push are design variables too, at the impulse and push "
+        "length of [design] impulse_Ns and max_push_s (default: CONFIG's), under "
+        "max_thrust_N (MODEL.md §4.4); alone, or with --layout graded",
     )
     ap.add_argument(
         "--vibration-weight",
@@ -770,7 +781,9 @@ def _graded(a) -> int:
     from optimize import graded
 
     if a.weight is None and a.resume is None:
-        raise ConfigError("--weight: required with --layout graded (a number in [0, 1])")
+        raise ConfigError(
+            "--weight: required with --layout graded or --launch shaped (a number in [0, 1])"
+        )
     if a.robust is not None or a.pareto is not None:
         raise ConfigError("--layout graded: runs one weight, without --robust or --pareto yet")
     if not (math.isfinite(a.vibration_weight) and a.vibration_weight >= 0):
@@ -788,6 +801,8 @@ def _graded(a) -> int:
         cfg = Config.load(a.config, a.overrides)
         s = {
             "layout": "graded",
+            "gaskets": a.layout,
+            "launch": a.launch,
             "weight": a.weight,
             "vibration_weight": a.vibration_weight,
             "steps": a.steps or graded.STEPS,
@@ -796,6 +811,11 @@ def _graded(a) -> int:
             "design": cfg.values.get("design", {}),
         }
     table = DesignTable.read(s["design"])
+    if s.get("launch") == "shaped":  # the knot forces join what varies, or vary alone
+        vary = table.vary if s.get("gaskets", "graded") == "graded" else ()
+        table = dataclasses.replace(
+            table, vary=tuple(v for v in vary if v != "launch") + ("launch",)
+        )
     if isinstance(table.count, tuple):
         raise ConfigError(
             f"design.count = {list(table.count)}: --layout graded needs one "
@@ -826,6 +846,13 @@ def _graded(a) -> int:
     print(graded.report(r))
     for line in r.at_bounds:
         print(f"optimize: warning: {line}", file=sys.stderr)
+    if r.rejected_steps:
+        print(
+            f"optimize: warning: {r.rejected_steps} of {r.steps} steps had a non-finite "
+            f"gradient and kept the design (reverse mode, over {graded.FORWARD_MAX} "
+            "variables, gives NaN for the exit speed: see benchmarks/RESULTS.md)",
+            file=sys.stderr,
+        )
     print(
         f"optimize: {r.steps} steps in {time.perf_counter() - t0:.1f} s; wrote {out}/",
         file=sys.stderr,
@@ -872,7 +899,7 @@ def main(argv=None) -> int:
             return _evaluate(a)
         if a.resume is None and a.out is not None:
             check_out(a.out, a.force)  # in every process, before any joins the others
-        if a.layout == "graded" or _resumes_graded(a):
+        if a.layout == "graded" or a.launch == "shaped" or _resumes_graded(a):
             return _graded(a)
         joined = join(a, "optimize")
         write = not joined or distributed.writes()

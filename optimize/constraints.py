@@ -33,7 +33,11 @@ CONSTRAINTS = {
     "min_exit_speed_mps": ("exit_speed_mps", "min"),
 }
 OTHER_KEYS = ("count", "stiffness", "min_gap_m", "vary", "stiffness_grades", "position_step_mm")
-VARY = ("stiffness", "positions")
+# [design] keys of a shaped launch (MODEL.md §4.4), held by its parametrisation (the
+# impulse, the push's length, the knots) or, the thrust cap, as a design-only limit.
+LAUNCH_KEYS = ("max_thrust_N", "impulse_Ns", "max_push_s", "launch_knots")
+VARY = ("stiffness", "positions", "launch")
+GRADED_VARY = ("stiffness", "positions")  # what --layout graded varies by default
 # A feasible design's g may be this far above 0 (rounding of a value on its limit).
 TOLERANCE = 1e-9
 # How slack a constraint must be (in g) to count as inactive in result.json.
@@ -51,11 +55,13 @@ class DesignTable:
     stiffness: tuple[float, float] | None = None
     min_gap_m: float | None = None
     count: int | tuple[int, int] | None = None
-    vary: tuple[str, ...] = VARY
+    vary: tuple[str, ...] = GRADED_VARY
     # A graded layout's catalogue: the stiffnesses on sale [N/m], increasing, and the
     # step its free positions are drilled at [m] (None: continuous).
     stiffness_grades: tuple[float, ...] | None = None
     position_step: float | None = None
+    # A shaped launch's limits (LAUNCH_KEYS, only those set): [N], [N s], [s], knots.
+    launch: dict = dataclasses.field(default_factory=dict)
 
     @classmethod
     def read(cls, table: dict | None) -> DesignTable:
@@ -65,8 +71,8 @@ class DesignTable:
             check(
                 f"design.{k}",
                 k,
-                k in CONSTRAINTS or k in OTHER_KEYS,
-                "one of " + ", ".join([*CONSTRAINTS, *OTHER_KEYS]),
+                k in CONSTRAINTS or k in OTHER_KEYS or k in LAUNCH_KEYS,
+                "one of " + ", ".join([*CONSTRAINTS, *OTHER_KEYS, *LAUNCH_KEYS]),
             )
         limits = {}
         for k in CONSTRAINTS:
@@ -108,13 +114,23 @@ class DesignTable:
                 "an integer >= 2 (fixed) or [lo, hi] with 2 <= lo < hi",
             )
             count = count if whole else (count[0], count[1])
-        vary = tuple(table.get("vary", VARY))
+        vary = tuple(table.get("vary", GRADED_VARY))
         check(
             "design.vary",
             list(vary),
             bool(vary) and set(vary) <= set(VARY),
-            'a non-empty list of "stiffness" and "positions"',
+            'a non-empty list of "stiffness", "positions" and "launch"',
         )
+        launch = {}
+        for k in LAUNCH_KEYS:
+            if k in table:
+                v = table[k]
+                if k == "launch_knots":
+                    ok = isinstance(v, int) and not isinstance(v, bool) and 2 <= v <= 64
+                    check(f"design.{k}", v, ok, "an integer in [2, 64]")
+                else:
+                    check(f"design.{k}", v, _number(v) and v > 0, "a number > 0")
+                launch[k] = v if k == "launch_knots" else float(v)
         grades = table.get("stiffness_grades")
         if grades is not None:
             ok = (
@@ -130,7 +146,7 @@ class DesignTable:
         if step is not None:
             check("design.position_step_mm", step, _number(step) and step > 0, "> 0 mm")
             step = float(step) / 1e3
-        return cls(limits, stiffness, gap, count, vary, grades, step)
+        return cls(limits, stiffness, gap, count, vary, grades, step, launch)
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -181,6 +197,32 @@ def rows(summary: dict, g, limits: dict) -> list[dict]:
                 "limit": float(limit),
                 "satisfied": bool(gi <= TOLERANCE),
                 "active": bool(gi > -ACTIVE),
+            }
+        )
+    return out
+
+
+def launch_rows(times, forces, launch: dict) -> list[dict]:
+    """result.json's rows of a shaped launch's limits: the peak thrust against
+    max_thrust_N, the impulse against impulse_Ns (held equal), the push against
+    max_push_s."""
+    t, f = np.asarray(times, np.float64), np.asarray(forces, np.float64)
+    impulse = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)))
+    values = {"max_thrust_N": float(np.max(f)), "impulse_Ns": impulse, "max_push_s": float(t[-1])}
+    out = []
+    for k, v in values.items():
+        if k not in launch:
+            continue
+        limit = launch[k]
+        equal = k == "impulse_Ns"
+        g = abs(v - limit) / limit if equal else (v - limit) / limit
+        out.append(
+            {
+                "key": k,
+                "value": v,
+                "limit": limit,
+                "satisfied": bool(g <= TOLERANCE),
+                "active": bool(equal or g > -ACTIVE),
             }
         )
     return out

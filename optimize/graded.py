@@ -32,7 +32,7 @@ import optax
 
 from optimize import design as dz
 from optimize import table as design_table
-from optimize.constraints import DesignTable, feasible, rows, violations
+from optimize.constraints import DesignTable, feasible, launch_rows, rows, violations
 from sepjax import geometry as geo
 from sepjax import metrics as mx
 from sepjax.files import atomic_write
@@ -49,16 +49,24 @@ RHO = 100.0
 
 
 class Layout(NamedTuple):
-    """Per-gasket values of one graded layout, each (n,): left and right k [N/m], x [m]."""
+    """Per-gasket values of one graded layout, each (n,): left and right k [N/m], x [m];
+    with a shaped launch its knots (M,): times after the release [s], forces [N]."""
 
     stiffness_left: jnp.ndarray
     stiffness_right: jnp.ndarray
     positions: jnp.ndarray
+    knot_times: np.ndarray | None = None
+    knot_forces: jnp.ndarray | None = None
 
 
 @dataclasses.dataclass(frozen=True)
 class Space:
-    """The map from the unconstrained design z to a Layout (``n`` gaskets)."""
+    """The map from the unconstrained design z to a Layout (``n`` gaskets).
+
+    What ``vary`` leaves out stays as given: ``fixed_stiffness`` (left, right) and
+    ``fixed_positions``. With "launch", the last M entries of z set the knot forces
+    at ``knot_times`` with the impulse held: f = I p / Σ ½ (p_j + p_{j−1}) Δt_j,
+    p = exp(w − max w)."""
 
     n: int
     tube_length: float
@@ -66,29 +74,62 @@ class Space:
     min_gap: float
     vary: tuple[str, ...]
     fixed_positions: tuple[float, ...]
+    fixed_stiffness: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
+    knot_times: tuple[float, ...] = ()
+    impulse: float = 0.0  # [N s]
+    max_thrust: float | None = None  # [N]
 
     @property
     def size(self) -> int:
-        return 2 * self.n + (self.n + 1 if "positions" in self.vary else 0)
+        return (
+            (2 * self.n if "stiffness" in self.vary else 0)
+            + (self.n + 1 if "positions" in self.vary else 0)
+            + (len(self.knot_times) if "launch" in self.vary else 0)
+        )
 
     def layout(self, z) -> Layout:
-        n = self.n
-        lo, hi = (math.log(v) for v in self.stiffness)
-        k = jnp.exp(lo + (hi - lo) * jax.nn.sigmoid(z[: 2 * n]))
+        n, at = self.n, 0
+        if "stiffness" in self.vary:
+            lo, hi = (math.log(v) for v in self.stiffness)
+            k = jnp.exp(lo + (hi - lo) * jax.nn.sigmoid(z[: 2 * n]))
+            k_left, k_right, at = k[:n], k[n:], 2 * n
+        else:
+            k_left, k_right = (jnp.asarray(v) for v in self.fixed_stiffness)
         if "positions" in self.vary:
             free = self.tube_length - (n - 1) * self.min_gap
-            s = jax.nn.softmax(z[2 * n :])
+            s = jax.nn.softmax(z[at : at + n + 1])
             x = jnp.cumsum(free * s[:n] + jnp.where(jnp.arange(n) > 0, self.min_gap, 0.0))
+            at += n + 1
         else:
             x = jnp.asarray(self.fixed_positions)
-        return Layout(k[:n], k[n:], x)
+        if "launch" not in self.vary:
+            return Layout(k_left, k_right, x)
+        t = np.asarray(self.knot_times)
+        w = z[at : at + t.size]
+        p = jnp.exp(w - jnp.max(w))
+        area = jnp.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t))
+        return Layout(k_left, k_right, x, t, self.impulse * p / area)
 
-    def start(self, k_left, k_right, positions) -> np.ndarray:
-        """z of a layout (inside the bounds; a value on a bound moves 1e-6 of the range in)."""
-        lo, hi = (math.log(v) for v in self.stiffness)
-        frac = (np.log(np.concatenate([k_left, k_right])) - lo) / (hi - lo)
-        frac = np.clip(frac, 1e-6, 1 - 1e-6)
-        z = [np.log(frac) - np.log1p(-frac)]
+    def launch_violations(self, lay: Layout) -> jnp.ndarray:
+        """The thrust cap's normalised violation (1,) where one is set, else (0,)."""
+        if "launch" not in self.vary or self.max_thrust is None:
+            return jnp.zeros(0)
+        return (jnp.max(lay.knot_forces) / self.max_thrust - 1.0)[None]
+
+    def start(self, k_left, k_right, positions, forces=None) -> np.ndarray:
+        """z of a layout (inside the bounds; a value on a bound moves 1e-6 of the range
+        in); ``forces`` (M,) > 0 at ``knot_times`` (None: flat), rescaled to the impulse."""
+        z = []
+        if "stiffness" in self.vary:
+            lo, hi = (math.log(v) for v in self.stiffness)
+            frac = (np.log(np.concatenate([k_left, k_right])) - lo) / (hi - lo)
+            frac = np.clip(frac, 1e-6, 1 - 1e-6)
+            z.append(np.log(frac) - np.log1p(-frac))
+        if "launch" in self.vary:
+            f = np.ones(len(self.knot_times)) if forces is None else np.asarray(forces)
+            launch = [np.log(f / np.max(f))]
+        else:
+            launch = []
         if "positions" in self.vary:
             x = np.asarray(positions, np.float64)
             free = self.tube_length - (self.n - 1) * self.min_gap
@@ -103,15 +144,21 @@ class Space:
                 f"below the starting layout's smallest gap {np.min(np.diff(x)):.4g} m",
             )
             z.append(np.log(parts / free))
-        return np.concatenate(z)
+        return np.concatenate(z + launch)
 
 
 def apply(params: Params, lay: Layout) -> Params:
-    """``params`` with the graded layout (traceable; the count's slots exactly)."""
+    """``params`` with the graded layout and, where it has knots, the shaped launch
+    (traceable; the count's slots exactly)."""
     g = params.gaskets.replace(
         stiffness=lay.stiffness_left, stiffness_right=lay.stiffness_right, positions=lay.positions
     )
-    return params.replace(gaskets=g)
+    if lay.knot_forces is None:
+        return params.replace(gaskets=g)
+    launch = params.launch.replace(
+        profile="piecewise", times=np.asarray(lay.knot_times), forces=lay.knot_forces
+    )
+    return params.replace(gaskets=g, launch=launch)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,22 +213,39 @@ def lagrangian(j, g, lam):
     return j + jnp.sum((jax.nn.relu(lam + RHO * g) ** 2 - lam**2) / (2 * RHO))
 
 
+# Designs of at most this many variables take forward-mode gradients, larger ones
+# reverse mode: K tangents cost about 0.7 + 1.6 K forward rollouts (5.3 × at K = 3),
+# the checkpointed reverse pass 12.7 × (benchmarks/RESULTS.md), so they cross near
+# K = 7.5. Forward mode is also the one whose exit-speed gradient is finite (reverse
+# mode gives NaN there, RESULTS.md), so a shaped launch alone can hold
+# min_exit_speed_mps.
+FORWARD_MAX = 8
+
+
 def make_step(space: Space, params: Params, goal: Goal, limits: dict):
     """The jitted Adam step in smooth contact: (z, opt state, λ, lr) → (z', state',
-    λ', J, g); reverse mode (``jax.value_and_grad``) through the checkpointed rollout.
+    λ', J, g); forward mode for at most FORWARD_MAX variables, else reverse mode
+    (``jax.value_and_grad``) through the checkpointed rollout.
     The limits' values are data of the program: other values reuse its compilation."""
     adam = optax.scale_by_adam()
     keys = tuple(limits)
 
     def f(z, lam, values):
-        m = rollout(apply(params, space.layout(z)), temperature=goal.temperature).metrics
+        lay = space.layout(z)
+        m = rollout(apply(params, lay), temperature=goal.temperature).metrics
         j = goal.value(m)
-        g = violations(m, keys, values)
+        g = jnp.concatenate([violations(m, keys, values), space.launch_violations(lay)])
         return lagrangian(j, g, lam), (j, g)
+
+    def value_and_grad(z, lam, values):
+        if space.size > FORWARD_MAX:
+            return jax.value_and_grad(f, has_aux=True)(z, lam, values)
+        grad, aux = jax.jacfwd(f, has_aux=True)(z, lam, values)
+        return (None, aux), grad
 
     @jax.jit
     def step(z, state, lam, lr, values):
-        (_, (j, g)), grad = jax.value_and_grad(f, has_aux=True)(z, lam, values)
+        (_, (j, g)), grad = value_and_grad(z, lam, values)
         ok = jnp.isfinite(j) & jnp.all(jnp.isfinite(grad))
         upd, new = adam.update(jnp.where(ok, grad, 0.0), state, z)
         new = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), new, state)
@@ -203,27 +267,39 @@ def make_score(space: Space, params: Params, goal: Goal, limits: dict):
 
     @jax.jit
     def score(z, values):
-        return _scored(apply(params, space.layout(z)), goal, keys, values)
+        lay = space.layout(z)
+        return _scored(apply(params, lay), goal, keys, values, space.launch_violations(lay))
 
     values = _limit_values(limits)
     return lambda z: score(z, values)
 
 
-def make_layout_score(params: Params, goal: Goal, limits: dict):
-    """The jitted hard-contact score of a Layout: (J, g, Metrics); limit values as data."""
+def make_layout_score(params: Params, goal: Goal, limits: dict, space: Space):
+    """The hard-contact score of a Layout: (J, g, Metrics), jitted once per set of
+    knot times (they fix the profile's shape); limit values as data."""
     keys = tuple(limits)
+    jitted = {}
 
-    @jax.jit
-    def score(lay, values):
-        return _scored(apply(params, lay), goal, keys, values)
+    def score(lay: Layout):
+        times = None if lay.knot_times is None else tuple(float(v) for v in lay.knot_times)
+        if times not in jitted:
 
-    values = _limit_values(limits)
-    return lambda lay: score(Layout(*(jnp.asarray(v, jnp.float64) for v in lay)), values)
+            def run(k_left, k_right, x, forces, values):
+                knots = None if times is None else np.asarray(times)
+                lay = Layout(k_left, k_right, x, knots, forces)
+                launch_g = space.launch_violations(lay)
+                return _scored(apply(params, lay), goal, keys, values, launch_g)
+
+            jitted[times] = jax.jit(run)
+        arrays = [None if v is None else jnp.asarray(v, jnp.float64) for v in lay]
+        return jitted[times](*arrays[:3], arrays[4], _limit_values(limits))
+
+    return score
 
 
-def _scored(params: Params, goal: Goal, keys, values):
+def _scored(params: Params, goal: Goal, keys, values, launch_g):
     m = rollout(params, temperature=goal.temperature).metrics
-    return goal.value(m), violations(m, keys, values), m
+    return goal.value(m), jnp.concatenate([violations(m, keys, values), launch_g]), m
 
 
 # ---------------------------------------------------------------- the catalogue
@@ -288,9 +364,12 @@ def round_to_catalogue(lay: Layout, grades, step, space: Space, evaluate):
     left, right, cells = snap(lay, grades, step, space)
     count = [0]
 
+    def with_knots(c: Layout) -> Layout:  # the launch, where there is one, as it is
+        return c._replace(knot_times=lay.knot_times, knot_forces=lay.knot_forces)
+
     def key(left, right, cells):
         count[0] += 1
-        j, g, m = evaluate(catalogue_layout(grades, left, right, cells, step, space))
+        j, g, m = evaluate(with_knots(catalogue_layout(grades, left, right, cells, step, space)))
         j, g = float(j), np.asarray(g)
         if feasible(g, mx.status(m)) and np.isfinite(j):
             return (0, j)
@@ -320,10 +399,47 @@ def round_to_catalogue(lay: Layout, grades, step, space: Space, evaluate):
                         arr[i] = trial[i]
         if not moved:
             break
-    return catalogue_layout(grades, left, right, cells, step, space), count[0]
+    return with_knots(catalogue_layout(grades, left, right, cells, step, space)), count[0]
 
 
 # ---------------------------------------------------------------- the command's parts
+
+LAUNCH_KNOTS = 7  # knots of a shaped launch where [design] sets no launch_knots
+
+
+def _knots(params: Params, table: DesignTable) -> tuple[tuple[float, ...], float, float | None]:
+    """A shaped launch's knot times [s] (on the step grid, evenly over max_push_s,
+    default the config's push), its impulse [N s] (impulse_Ns, default the config's)
+    and thrust cap [N] (max_thrust_N or None)."""
+    launch, dt = table.launch, float(params.sim.dt)
+    push = launch.get("max_push_s", float(params.launch.push))
+    room = float(params.sim.duration) - float(params.launch.time)
+    check(
+        "design.max_push_s",
+        push,
+        push <= room + 1e-12,
+        f"<= sim.duration - launch.time = {room:g} s (the push ends inside the run)",
+    )
+    m = launch.get("launch_knots", LAUNCH_KNOTS)
+    steps = np.rint(np.linspace(0.0, push, m) / dt)
+    check(
+        "design.launch_knots",
+        m,
+        bool(np.all(np.diff(steps) > 0)),
+        f"at most {int(round(push / dt)) + 1} over {push:g} s at sim.dt = {dt:g} s",
+    )
+    times = tuple(float(k * dt) for k in steps)
+    impulse = launch.get("impulse_Ns", float(params.launch.impulse))
+    cap = launch.get("max_thrust_N")
+    check(
+        "design.max_thrust_N",
+        cap,
+        cap is None or cap >= impulse / times[-1] * (1 + 1e-9),
+        f"> impulse / push = {impulse:g} N s / {times[-1]:g} s = {impulse / times[-1]:.6g} N "
+        "(no push of that impulse and length stays under a lower cap)",
+    )
+    return times, impulse, cap
+
 
 STEPS = 40
 LR = 0.2
@@ -356,32 +472,41 @@ class Result:
     best_params: Params | None  # the catalogue layout where a catalogue is given
     rounded: Candidate | None = None  # the continuous layout rounded to the catalogue
     rounding_evaluations: int = 0
+    base_params: Params | None = None  # the config's, for the figures
+    rejected_steps: int = 0  # Adam steps skipped for a non-finite gradient
 
 
-def _candidate(params: Params, lay: Layout, goal: Goal, limits: dict) -> Candidate:
+def _candidate(
+    params: Params, lay: Layout, goal: Goal, limits: dict, launch: dict | None = None
+) -> Candidate:
+    """``lay`` scored in hard contact on the full run, against ``limits`` and, where
+    the layout has knots, the shaped launch's ``launch`` limits."""
     p = apply(params, lay)
     m = _metrics(with_contact(p, "hard"), goal.temperature)
     g = np.asarray(violations(m, tuple(limits), tuple(limits.values())))
     s = mx.summary(m, p)
     constraint_rows = rows(s, g, limits)
-    j = float(goal.value(m))
-    return Candidate(
-        {
-            "stiffness_left": [float(v) for v in lay.stiffness_left],
-            "stiffness_right": [float(v) for v in lay.stiffness_right],
-            "positions": [float(v) for v in lay.positions],
-        },
-        j,
-        s,
-        constraint_rows,
-        feasible(g, mx.status(m)),
-    )
+    layout = {
+        "stiffness_left": [float(v) for v in lay.stiffness_left],
+        "stiffness_right": [float(v) for v in lay.stiffness_right],
+        "positions": [float(v) for v in lay.positions],
+    }
+    if lay.knot_forces is not None:
+        constraint_rows += launch_rows(lay.knot_times, lay.knot_forces, launch or {})
+        layout |= {
+            "launch_times": [float(v) for v in lay.knot_times],
+            "launch_forces": [float(v) for v in lay.knot_forces],
+            "impulse_Ns": float(p.launch.impulse),
+        }
+    ok = feasible(g, mx.status(m)) and all(r["satisfied"] for r in constraint_rows)
+    return Candidate(layout, float(goal.value(m)), s, constraint_rows, ok)
 
 
 def _bounds_hit(space: Space, lay: Layout) -> list:
     lo, hi = space.stiffness
     out = []
-    for side, ks in (("left", lay.stiffness_left), ("right", lay.stiffness_right)):
+    sides = (("left", lay.stiffness_left), ("right", lay.stiffness_right))
+    for side, ks in sides if "stiffness" in space.vary else ():
         for i, k in enumerate(np.asarray(ks)):
             frac = (math.log(k) - math.log(lo)) / (math.log(hi) - math.log(lo))
             if frac < 0.005 or frac > 0.995:
@@ -464,8 +589,19 @@ def run(
         (grades[0], grades[-1]) if grades is not None and len(grades) > 1 else STIFFNESS
     )
     min_gap = MIN_GAP if table.min_gap_m is None else table.min_gap_m
+    k0 = np.broadcast_to(np.asarray(params.gaskets.stiffness), (params.gaskets.max_count,))[:n]
+    k0r = params.gaskets.stiffness_right
+    k0r = k0 if k0r is None else np.broadcast_to(np.asarray(k0r), (params.gaskets.max_count,))[:n]
+    shaped = "launch" in table.vary
     space = Space(
-        n, float(params.tube.length), stiffness, min_gap, table.vary, tuple(float(v) for v in x0)
+        n,
+        float(params.tube.length),
+        stiffness,
+        min_gap,
+        table.vary,
+        tuple(float(v) for v in x0),
+        (tuple(float(v) for v in k0), tuple(float(v) for v in k0r)),
+        *(_knots(params, table) if shaped else ((), 0.0, None)),
     )
     full_hard = with_contact(params, "hard")
     if resume is not None:
@@ -474,6 +610,8 @@ def run(
     else:
         h0 = goal_for(params, weight, vibration_weight, temperature, "hard")
         s0 = goal_for(params, weight, vibration_weight, temperature, "smooth", tau=h0.temperature)
+    if search_steps is None and shaped:  # a softer push may exit later than the baseline
+        search_steps = params.sim.n_steps
     if search_steps is None:
         exit_t = float(_metrics(full_hard, h0.temperature).exit_time)
         every = params.sim.save_every
@@ -482,23 +620,28 @@ def run(
             blocks = math.ceil(exit_t * 1.05 / float(params.sim.dt) / every)
             search_steps = int(min(blocks * every, params.sim.n_steps))
     short = params.replace(sim=params.sim.replace(n_steps=int(search_steps)))
-    k0 = np.broadcast_to(np.asarray(params.gaskets.stiffness), (params.gaskets.max_count,))[:n]
-    k0r = params.gaskets.stiffness_right
-    k0r = k0 if k0r is None else np.broadcast_to(np.asarray(k0r), (params.gaskets.max_count,))[:n]
     baseline = _candidate(params, Layout(k0, k0r, x0), h0, limits)
+    launch = table.launch
 
     score = make_score(space, with_contact(short, "hard"), h0, limits)
 
     # The best uniform stiffness under the same constraints, at the same positions:
     # a log grid, then a finer one around its best feasible point.
+    # Without free stiffnesses (a shaped launch alone) the comparison is the start: the
+    # config's gaskets with the flat push.
     def uniform_z(k):
+        if "stiffness" not in table.vary:
+            return space.start(k0, k0r, x0)
         return space.start(np.full(n, k), np.full(n, k), x0)
 
     if resume is not None:
         k_uniform = resume.k_uniform
-    else:
+    elif "stiffness" in table.vary:
         k_uniform = _best_uniform(score, uniform_z, stiffness)
-    uniform = _candidate(params, space.layout(jnp.asarray(uniform_z(k_uniform))), h0, limits)
+    else:
+        k_uniform = float(np.mean(k0))
+    uniform_lay = space.layout(jnp.asarray(uniform_z(k_uniform)))
+    uniform = _candidate(params, uniform_lay, h0, limits, launch)
 
     step, adam = make_step(space, with_contact(short, "smooth"), s0, limits)
     if resume is None:
@@ -507,7 +650,7 @@ def run(
             0,
             z,
             adam.init(z),
-            jnp.zeros(len(limits)),
+            jnp.zeros(len(limits) + space.launch_violations(uniform_lay).size),
             [],
             [],
             k_uniform,
@@ -539,7 +682,8 @@ def run(
             frac = i / max(steps, 1)
             rate = lr * (0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * frac)))
             z, state, lam, j_s, _ = step(at.z, at.opt_state, at.lam, rate)
-            history = at.history + [row | {"smooth_objective": float(j_s)}]
+            taken = bool(np.any(np.asarray(z) != np.asarray(at.z)))  # False: a non-finite gradient
+            history = at.history + [row | {"smooth_objective": float(j_s), "step_taken": taken}]
             at = dataclasses.replace(
                 at, step=i + 1, z=z, opt_state=state, lam=lam, history=history, best=best
             )
@@ -559,17 +703,19 @@ def run(
     # The best few hard-feasible iterates, verified on the full run in order.
     graded = None
     for _, _, zb in sorted(best, key=lambda b: b[0])[:5]:
-        c = _candidate(params, space.layout(jnp.asarray(zb)), h0, limits)
+        c = _candidate(params, space.layout(jnp.asarray(zb)), h0, limits, launch)
         if c.feasible:
             graded, lay = c, space.layout(jnp.asarray(zb))
             break
-    final = None if graded is None else Layout(*(np.asarray(v) for v in lay))
+    final = None if graded is None else Layout(*(None if v is None else np.asarray(v) for v in lay))
     rounded, evaluations = None, 0
-    catalogue = grades is not None or table.position_step is not None
+    catalogue = (grades is not None and "stiffness" in table.vary) or (
+        table.position_step is not None and "positions" in table.vary
+    )
     if graded is not None and catalogue:
-        evaluate = make_layout_score(with_contact(short, "hard"), h0, limits)
+        evaluate = make_layout_score(with_contact(short, "hard"), h0, limits, space)
         final, evaluations = round_to_catalogue(final, grades, table.position_step, space, evaluate)
-        rounded = _candidate(params, final, h0, limits)
+        rounded = _candidate(params, final, h0, limits, launch)
         if not rounded.feasible:
             final = None
     best_params = None if final is None else apply(params, final)
@@ -588,6 +734,8 @@ def run(
         best_params,
         rounded,
         evaluations,
+        params,
+        sum(not r.get("step_taken", True) for r in history),
     )
 
 
@@ -608,6 +756,7 @@ def as_dict(r: Result) -> dict:
 
     return {
         "layout": "graded",
+        "launch": "shaped" if "launch" in r.vary else "constant",
         "weight": r.weight,
         "vibration_weight": r.vibration_weight,
         "count": r.count,
@@ -627,17 +776,21 @@ def as_dict(r: Result) -> dict:
         if r.rounded is None
         else r.rounded.objective / r.graded.objective,
         "at_bounds": r.at_bounds,
+        "rejected_steps": r.rejected_steps,
         "history": r.history,
     }
 
 
 def report(r: Result) -> str:
     """The console table: baseline, best uniform and graded layouts in physical units."""
-    cols = [("baseline", r.baseline), ("best uniform", r.uniform), ("graded", r.graded)]
+    gaskets = "stiffness" in r.vary or "positions" in r.vary
+    names = ("best uniform", "graded") if gaskets else ("flat push", "shaped")
+    cols = [("baseline", r.baseline), (names[0], r.uniform), (names[1], r.graded)]
     if r.rounded is not None:
         cols.append(("catalogue", r.rounded))
+    what = "graded layout" if gaskets else "shaped launch"
     lines = [
-        f"graded layout, n = {r.count}, w = {r.weight:g}, varying {' and '.join(r.vary)}"
+        f"{what}, n = {r.count}, w = {r.weight:g}, varying {' and '.join(r.vary)}"
         f"{', vibration weight ' + format(r.vibration_weight, 'g') if r.vibration_weight else ''}"
         f" (hard contact, full run){'; interrupted' if r.interrupted else ''}"
     ]
@@ -650,8 +803,20 @@ def report(r: Result) -> str:
     chosen = r.rounded if r.rounded is not None else r.graded
     if chosen is not None:
         lines += design_table.constraint_lines(chosen.constraints)
+        if "launch_forces" in chosen.layout:
+            knots = zip(chosen.layout["launch_times"], chosen.layout["launch_forces"])
+            lines.append(
+                "  launch thrust [kN] at t - t_0 [s]: "
+                + ", ".join(f"{f / 1e3:.1f} @ {t:.4g}" for t, f in knots)
+                + f" (impulse {chosen.layout['impulse_Ns']:.6g} N s)"
+            )
         lines.append(
-            f"  graded J / best uniform J = {r.graded.objective / r.uniform.objective:.3f}"
+            f"  {names[1]} J / {names[0]} J = {r.graded.objective / r.uniform.objective:.3f}"
+            + (
+                ""
+                if gaskets
+                else f"; / baseline J = {r.graded.objective / r.baseline.objective:.3f}"
+            )
         )
         if r.rounded is not None:
             lines.append(
@@ -662,8 +827,8 @@ def report(r: Result) -> str:
 
 
 def write(out, r: Result, *, plots: bool = True) -> None:
-    """result.json, best.toml (the verified layout, runnable), layout.png and
-    envelopes.png."""
+    """result.json, best.toml (the verified layout, runnable), layout.png,
+    envelopes.png and, with a shaped launch, launch.png."""
     from pathlib import Path
 
     from optimize import store
@@ -675,11 +840,13 @@ def write(out, r: Result, *, plots: bool = True) -> None:
     if r.best_params is not None:
         store.write_toml(out / "best.toml", as_run(r.best_params))
     if plots:
-        from optimize.plots import envelope_figure, layout_figure
+        from optimize.plots import envelope_figure, launch_figure, layout_figure
 
         layout_figure(out / "layout.png", r)
         if r.graded is not None:
             envelope_figure(out / "envelopes.png", r)
+        if "launch" in r.vary and r.best_params is not None:
+            launch_figure(out / "launch.png", r.base_params, r.best_params)
 
 
 # ---------------------------------------------------------------- checkpoints

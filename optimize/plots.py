@@ -180,3 +180,44 @@ def envelope_figure(path: Path, r):
             ax.legend(fontsize=8)
     save_figure(fig, path)
     return fig
+
+
+def launch_figure(path: Path, base, shaped):
+    """launch.png: the thrust history beside the sub-vehicle's acceleration along the
+    tube, its pitch in the tube and the combined wall load, for the config's launch
+    (``base``, a Params) and the shaped one (``shaped``), hard contact, full run."""
+    from sepjax.integrate import simulate
+    from sepjax.kinematics import pose, rates
+    from sepjax.params import with_contact
+
+    plt = _plt()
+    fig, axs = plt.subplots(2, 2, figsize=(11, 7), sharex=True, layout="constrained")
+    end = 0.0
+    for name, p, style in (("config's launch", base, "--"), ("shaped launch", shaped, "-")):
+        tr = simulate(with_contact(p, "hard")).trajectory
+        t, y = np.asarray(tr.t), np.asarray(tr.y)
+        end = max(end, float(np.max(t[np.asarray(tr.stage) < 3], initial=t[-1])))
+        t0 = float(p.launch.time)
+        s = np.linspace(0.0, float(p.launch.push), 400)
+        f = np.broadcast_to(np.asarray(p.launch.thrust_at(s)), s.shape)
+        axs[0, 0].plot(
+            np.concatenate([[t0 - 0.02, t0], t0 + s, [t0 + s[-1], t0 + s[-1] + 0.05]]),
+            np.concatenate([[0, 0], f, [0, 0]]) / 1e3,
+            style,
+            label=name,
+        )
+        xd = np.asarray(rates(y[:, 6:]).xd_s)
+        axs[0, 1].plot(t, np.gradient(xd, t) / 9.81, style, label=name)
+        axs[1, 0].plot(t, np.degrees(np.asarray(pose(y[:, :6]).eta2)), style, label=name)
+        load = np.maximum(np.asarray(tr.force_left), np.asarray(tr.force_right))
+        axs[1, 1].plot(t, load / 1e3, style, label=name)
+    axs[0, 0].set(ylabel="launch thrust f [kN]", title="thrust history")
+    axs[0, 1].set(ylabel="sub-vehicle acceleration along the tube [g]", title="acceleration")
+    axs[1, 0].set(xlabel="t [s]", ylabel="η2, sub-vehicle pitch in the tube [deg]")
+    axs[1, 1].set(xlabel="t [s]", ylabel="combined wall load, larger wall [kN]")
+    for ax in axs.flat:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_xlim(float(base.launch.time) - 0.05, end + 0.05)  # to the tail's exit
+    save_figure(fig, path)
+    return fig

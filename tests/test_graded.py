@@ -11,7 +11,7 @@ from conftest import SHORT, make_params
 from optimize import constraints, graded
 
 
-def _space(p, vary=constraints.VARY, min_gap=0.05):
+def _space(p, vary=constraints.GRADED_VARY, min_gap=0.05):
     n = int(p.gaskets.count)
     x0 = tuple(float(v) for v in np.asarray(p.gaskets.first + np.arange(n) * p.gaskets.spacing))
     return graded.Space(n, float(p.tube.length), graded.STIFFNESS, min_gap, vary, x0)

@@ -57,6 +57,7 @@ def test_bad_knots_give_one_line_naming_the_key(sets, needle):
     assert needle in str(e.value)
 
 
+@pytest.mark.slow
 def test_a_shaped_profile_is_written_back_runnable(tmp_path):
     p = prepare(
         Config.load(
@@ -76,30 +77,38 @@ def test_a_shaped_profile_is_written_back_runnable(tmp_path):
 def _delivered(p) -> float:
     """Σ over the push's steps of the thrust each step holds × Δt [N s]."""
     k0, k1 = (int(v) for v in launch_steps(p))
-    y = jnp.zeros(12)
-    dt = float(p.sim.dt)
-    total = 0.0
-    for k in range(k0 - 2, k1 + 2):
-        sw = switches_at(jnp.asarray(k), y, jnp.asarray(False), p)
-        f = p.launch.force if sw.force is None else sw.force
-        total += float(sw.thrust) * float(f) * dt
-    return total
+
+    def step(k):
+        sw = switches_at(k, jnp.zeros(12), jnp.asarray(False), p)
+        return sw.thrust * (p.launch.force if sw.force is None else sw.force)
+
+    held = jax.jit(jax.vmap(step))(jnp.arange(k0 - 2, k1 + 2))
+    return float(jnp.sum(held)) * float(p.sim.dt)
 
 
+@pytest.mark.slow
 def test_the_push_delivers_the_profile_impulse():
     """Knots on steps: the midpoint rule gives the trapezoid impulse to rounding. A kink
     at u inside a step of Δt costs |Δslope| min(u, Δt − u)²/2 ≤ |Δslope| Δt²/8, so knots
     between steps stay within Σ |Δslope| Δt²/8 (a first-order rule would miss it by
     orders of magnitude)."""
-    on = _shaped("[0, 0.01, 0.035, 0.06]", "[0, 2e5, 1.2e5, 3e4]")
-    assert _delivered(on) == pytest.approx(float(on.launch.impulse), rel=1e-12)
+    from sepjax.params import Launch
+
     flat = make_params(*SHORT)
     assert _delivered(flat) == pytest.approx(float(flat.launch.impulse), rel=1e-12)
 
-    t, f = np.array([0, 0.01013, 0.03507, 0.06]), np.array([0, 2e5, 1.2e5, 3e4])
+    def shaped(t, f, dt):
+        launch = Launch(profile="piecewise", times=t, forces=f, time=flat.launch.time)
+        return flat.replace(launch=launch, sim=flat.sim.replace(dt=dt))
+
+    f = (0.0, 2e5, 1.2e5, 3e4)
+    on = shaped((0.0, 0.01, 0.035, 0.06), f, 2.5e-4)
+    assert _delivered(on) == pytest.approx(float(on.launch.impulse), rel=1e-12)
+
+    t = (0.0, 0.01013, 0.03507, 0.06)
     kinks = np.sum(np.abs(np.diff(np.diff(f) / np.diff(t))))
     for dt in (2e-4, 1e-4, 5e-5):
-        off = _shaped(str(t.tolist()), str(f.tolist()), f"sim.dt={dt}")
+        off = shaped(t, f, dt)
         err = abs(_delivered(off) - float(off.launch.impulse))
         assert 0 < err <= kinks * dt**2 / 8, (dt, err, kinks * dt**2 / 8)
 
@@ -133,3 +142,88 @@ def test_the_gradient_in_the_knot_forces_matches_central_differences():
         fd = (np.asarray(metrics(f0 + h * e)) - np.asarray(metrics(f0 - h * e))) / (2 * h)
         assert np.all(np.abs(fd) > 0), (i, fd)
         np.testing.assert_allclose(np.asarray(d), fd, rtol=1e-4, err_msg=str(i))
+
+
+def _launch_space(p, **launch):
+    from optimize import constraints, graded
+
+    table = constraints.DesignTable.read(launch | {"vary": ["launch"]})
+    n = int(p.gaskets.count)
+    x0 = tuple(float(v) for v in np.asarray(p.gaskets.first + np.arange(n) * p.gaskets.spacing))
+    k = tuple(float(v) for v in np.full(n, float(p.gaskets.stiffness)))
+    knots = graded._knots(p, table)
+    return graded.Space(
+        n, float(p.tube.length), graded.STIFFNESS, 0.05, table.vary, x0, (k, k), *knots
+    )
+
+
+def test_every_shaped_design_vector_holds_the_impulse_on_the_step_grid():
+    from optimize import graded
+
+    p = make_params(*SHORT)
+    space = _launch_space(p, max_push_s=0.1, launch_knots=6, max_thrust_N=2e5)
+    assert space.size == 6
+    t = np.asarray(space.knot_times)
+    np.testing.assert_allclose(t / float(p.sim.dt), np.rint(t / float(p.sim.dt)), atol=1e-9)
+    assert t[0] == 0 and t[-1] == pytest.approx(0.1)
+    rng = np.random.default_rng(1)
+    for scale in (0.1, 3.0, 30.0):
+        lay = space.layout(jnp.asarray(rng.normal(0, scale, space.size)))
+        q = graded.apply(p, lay)
+        assert float(q.launch.impulse) == pytest.approx(float(p.launch.impulse), rel=1e-12)
+        assert np.all(np.asarray(lay.knot_forces) >= 0)
+    flat = space.layout(jnp.asarray(space.start(None, None, None)))
+    np.testing.assert_allclose(flat.knot_forces, 8736.0 / 0.1, rtol=1e-12)
+    assert float(space.launch_violations(flat)[0]) == pytest.approx(8736.0 / 0.1 / 2e5 - 1)
+    # the config's own push, flat: its constant profile
+    same = _launch_space(p).layout(jnp.zeros(graded.LAUNCH_KNOTS))
+    np.testing.assert_allclose(same.knot_forces, float(p.launch.force), rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "table, needle",
+    [
+        (
+            {"max_thrust_N": 1e5},
+            "design.max_thrust_N = 100000.0: must be > impulse / push = 8736 N s / 0.06 s = 145600",
+        ),
+        ({"max_push_s": 0.7}, "design.max_push_s = 0.7: must be <= sim.duration - launch.time"),
+        ({"launch_knots": 400}, "design.launch_knots = 400: must be an integer in [2, 64]"),
+        ({"impulse_Ns": -1}, "design.impulse_Ns = -1: must be a number > 0"),
+    ],
+)
+def test_an_impossible_launch_table_is_one_line(table, needle):
+    with pytest.raises(ValueError) as e:
+        _launch_space(make_params(*SHORT), **table)
+    assert str(e.value).startswith(needle) and "\n" not in str(e.value)
+
+
+@pytest.mark.slow
+def test_a_shaped_launch_run_keeps_its_limits_and_simulate_reproduces_it(tmp_path):
+    """``python -m optimize --launch shaped`` on the short case, 2 steps, under a
+    thrust cap and an exit-speed floor: the returned push holds the impulse, stays
+    under the cap, and best.toml simulates to the reported metrics."""
+    import json
+
+    from optimize import cli
+
+    cfg = tmp_path / "design.toml"
+    cfg.write_text("[design]\nmax_thrust_N = 1.8e5\nmin_exit_speed_mps = 6.3\nlaunch_knots = 5\n")
+    out = tmp_path / "run"
+    sets = [a for s in SHORT for a in ("--set", s)]
+    argv = [str(cfg), "--weight", "0.5", "--launch", "shaped", "--steps", "2", "--out", str(out)]
+    assert cli.main([*argv, "--no-plots", *sets]) == 0
+    r = json.loads((out / "result.json").read_text())
+    assert r["launch"] == "shaped" and r["graded"]["feasible"]
+    lay = r["graded"]["layout"]
+    assert max(lay["launch_forces"]) <= 1.8e5
+    assert lay["impulse_Ns"] == pytest.approx(8736.0, rel=1e-12)
+    rows = {c["key"]: c for c in r["graded"]["constraints"]}
+    assert set(rows) == {"min_exit_speed_mps", "max_thrust_N"}
+    assert all(c["satisfied"] for c in rows.values())
+    best = prepare(Config.load(out / "best.toml"))[0]
+    assert best.launch.profile == "piecewise"
+    m = simulate(best).metrics
+    table = r["graded"]["table"]
+    assert float(np.degrees(m.pitch_sub)) == pytest.approx(table["pitch_sub_deg"], rel=1e-9)
+    assert float(m.exit_speed) == pytest.approx(table["exit_speed_mps"], rel=1e-9)
