@@ -849,8 +849,7 @@ def _graded(a) -> int:
     if r.rejected_steps:
         print(
             f"optimize: warning: {r.rejected_steps} of {r.steps} steps had a non-finite "
-            f"gradient and kept the design (reverse mode, over {graded.FORWARD_MAX} "
-            "variables, gives NaN for the exit speed: see benchmarks/RESULTS.md)",
+            "gradient and kept the design",
             file=sys.stderr,
         )
     print(

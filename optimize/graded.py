@@ -216,9 +216,7 @@ def lagrangian(j, g, lam):
 # Designs of at most this many variables take forward-mode gradients, larger ones
 # reverse mode: K tangents cost about 0.7 + 1.6 K forward rollouts (5.3 × at K = 3),
 # the checkpointed reverse pass 12.7 × (benchmarks/RESULTS.md), so they cross near
-# K = 7.5. Forward mode is also the one whose exit-speed gradient is finite (reverse
-# mode gives NaN there, RESULTS.md), so a shaped launch alone can hold
-# min_exit_speed_mps.
+# K = 7.5.
 FORWARD_MAX = 8
 
 

@@ -229,7 +229,13 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
     tail_y = y_s - s.tail_length * jnp.sin(eta2)
     tail_speed = qd.xd_s + s.tail_length * jnp.sin(eta2) * qd.w2
     exits = switches.latched & ~latched_before
-    frac = (tube.length - acc.prev_tail) / (tail - acc.prev_tail)
+    # The exit interpolation reads the previous step only on the exit step. Elsewhere
+    # its inputs are replaced first (they start NaN, and the tail stands still in
+    # stage 1), so no 0 · NaN reaches a reverse-mode gradient through the discarded
+    # branch; the exit step's arithmetic is unchanged.
+    prev_tail = jnp.where(exits, acc.prev_tail, tail - 1.0)
+    prev_tail_speed = jnp.where(exits, acc.prev_tail_speed, tail_speed)
+    frac = (tube.length - prev_tail) / (tail - prev_tail)
     back = switches.latched & ~exits & (tail < tube.length) & (jnp.abs(tail_y) < tube.radius)
 
     finite = jnp.all(jnp.isfinite(y))
@@ -251,7 +257,7 @@ def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -
         min_clearance=jnp.where(stage2, jnp.minimum(m.min_clearance, clearance), m.min_clearance),
         exit_time=jnp.where(exits, t - params.sim.dt * (1 - frac), m.exit_time),
         exit_speed=jnp.where(
-            exits, acc.prev_tail_speed + frac * (tail_speed - acc.prev_tail_speed), m.exit_speed
+            exits, prev_tail_speed + frac * (tail_speed - prev_tail_speed), m.exit_speed
         ),
         wall_time=jnp.where(wall_now, t, m.wall_time),
         wall_side=jnp.where(wall_now, jnp.where(wall_l, 0, 1), m.wall_side),

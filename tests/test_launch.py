@@ -125,8 +125,9 @@ def test_a_flat_piecewise_profile_is_the_constant_one():
 
 @pytest.mark.slow
 def test_the_gradient_in_the_knot_forces_matches_central_differences():
-    """d(pitch, load)/d(knot forces) by forward mode through the smooth rollout, along
-    each knot, against central differences of the same program, 1e-4 relative."""
+    """d(pitch, load, exit speed)/d(knot forces) by forward and by reverse mode through
+    the smooth rollout, along each knot, against central differences of the same
+    program, 1e-4 relative."""
     p = _shaped("[0, 0.02, 0.04, 0.06]", "[1.2e5, 1.8e5, 1.5e5, 1.1e5]", 'sim.contact="smooth"')
 
     @jax.jit
@@ -136,12 +137,16 @@ def test_the_gradient_in_the_knot_forces_matches_central_differences():
 
     f0 = jnp.asarray(p.launch.forces)
     h = 50.0  # N, of forces near 1.5e5
+    reverse = np.asarray(jax.jit(jax.jacrev(metrics))(f0))  # (3, 4)
     for i in range(4):
         e = jnp.zeros(4).at[i].set(1.0)
         _, d = jax.jvp(metrics, (f0,), (e,))
         fd = (np.asarray(metrics(f0 + h * e)) - np.asarray(metrics(f0 - h * e))) / (2 * h)
         assert np.all(np.abs(fd) > 0), (i, fd)
         np.testing.assert_allclose(np.asarray(d), fd, rtol=1e-4, err_msg=str(i))
+        # reverse mode too: the exit speed's gradient was NaN there before its
+        # interpolation stopped reading the NaN-started previous step off the exit
+        np.testing.assert_allclose(reverse[:, i], fd, rtol=1e-4, err_msg=str(i))
 
 
 def _launch_space(p, **launch):
