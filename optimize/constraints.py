@@ -35,7 +35,7 @@ CONSTRAINTS = {
 OTHER_KEYS = ("count", "stiffness", "min_gap_m", "vary", "stiffness_grades", "position_step_mm")
 # [design] keys of a shaped launch (MODEL.md §4.4), held by its parametrisation (the
 # impulse, the push's length, the knots) or, the thrust cap, as a design-only limit.
-LAUNCH_KEYS = ("max_thrust_N", "impulse_Ns", "max_push_s", "launch_knots")
+LAUNCH_KEYS = ("max_thrust_N", "impulse_Ns", "min_impulse_Ns", "max_push_s", "launch_knots")
 VARY = ("stiffness", "positions", "launch")
 GRADED_VARY = ("stiffness", "positions")  # what --layout graded varies by default
 # A feasible design's g may be this far above 0 (rounding of a value on its limit).
@@ -131,6 +131,12 @@ class DesignTable:
                 else:
                     check(f"design.{k}", v, _number(v) and v > 0, "a number > 0")
                 launch[k] = v if k == "launch_knots" else float(v)
+        check(
+            "design.min_impulse_Ns",
+            launch.get("min_impulse_Ns"),
+            not ("impulse_Ns" in launch and "min_impulse_Ns" in launch),
+            "left out where design.impulse_Ns fixes the impulse",
+        )
         grades = table.get("stiffness_grades")
         if grades is not None:
             ok = (
@@ -204,18 +210,26 @@ def rows(summary: dict, g, limits: dict) -> list[dict]:
 
 def launch_rows(times, forces, launch: dict) -> list[dict]:
     """result.json's rows of a shaped launch's limits: the peak thrust against
-    max_thrust_N, the impulse against impulse_Ns (held equal), the push against
-    max_push_s."""
+    max_thrust_N, the impulse against impulse_Ns (held equal) or min_impulse_Ns (at
+    least), the push against max_push_s."""
     t, f = np.asarray(times, np.float64), np.asarray(forces, np.float64)
     impulse = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)))
-    values = {"max_thrust_N": float(np.max(f)), "impulse_Ns": impulse, "max_push_s": float(t[-1])}
+    values = {
+        "max_thrust_N": float(np.max(f)),
+        "impulse_Ns": impulse,
+        "min_impulse_Ns": impulse,
+        "max_push_s": float(t[-1]),
+    }
     out = []
     for k, v in values.items():
         if k not in launch:
             continue
         limit = launch[k]
         equal = k == "impulse_Ns"
-        g = abs(v - limit) / limit if equal else (v - limit) / limit
+        if equal:
+            g = abs(v - limit) / limit
+        else:
+            g = (limit - v) / limit if k.startswith("min") else (v - limit) / limit
         out.append(
             {
                 "key": k,

@@ -76,15 +76,20 @@ class Space:
     fixed_positions: tuple[float, ...]
     fixed_stiffness: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
     knot_times: tuple[float, ...] = ()
-    impulse: float = 0.0  # [N s]
+    impulse: float = 0.0  # [N s]; with impulse_free the least one
     max_thrust: float | None = None  # [N]
+    impulse_free: bool = False  # I = impulse (1 + softplus(a)), a one more variable
+
+    @property
+    def launch_size(self) -> int:
+        return len(self.knot_times) + self.impulse_free if "launch" in self.vary else 0
 
     @property
     def size(self) -> int:
         return (
             (2 * self.n if "stiffness" in self.vary else 0)
             + (self.n + 1 if "positions" in self.vary else 0)
-            + (len(self.knot_times) if "launch" in self.vary else 0)
+            + self.launch_size
         )
 
     def layout(self, z) -> Layout:
@@ -108,7 +113,10 @@ class Space:
         w = z[at : at + t.size]
         p = jnp.exp(w - jnp.max(w))
         area = jnp.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t))
-        return Layout(k_left, k_right, x, t, self.impulse * p / area)
+        impulse = self.impulse
+        if self.impulse_free:
+            impulse = impulse * (1.0 + jax.nn.softplus(z[at + t.size]))
+        return Layout(k_left, k_right, x, t, impulse * p / area)
 
     def launch_violations(self, lay: Layout) -> jnp.ndarray:
         """The thrust cap's normalised violation (1,) where one is set, else (0,)."""
@@ -125,11 +133,16 @@ class Space:
             frac = (np.log(np.concatenate([k_left, k_right])) - lo) / (hi - lo)
             frac = np.clip(frac, 1e-6, 1 - 1e-6)
             z.append(np.log(frac) - np.log1p(-frac))
+        launch = []
         if "launch" in self.vary:
             f = np.ones(len(self.knot_times)) if forces is None else np.asarray(forces)
             launch = [np.log(f / np.max(f))]
-        else:
-            launch = []
+            if self.impulse_free:  # the start's own impulse where it is above the least
+                t = np.asarray(self.knot_times)
+                ratio = 1.0
+                if forces is not None:
+                    ratio = np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)) / self.impulse
+                launch.append([np.log(np.expm1(max(ratio - 1.0, 1e-6)))])
         if "positions" in self.vary:
             x = np.asarray(positions, np.float64)
             free = self.tube_length - (self.n - 1) * self.min_gap
@@ -405,10 +418,11 @@ def round_to_catalogue(lay: Layout, grades, step, space: Space, evaluate):
 LAUNCH_KNOTS = 7  # knots of a shaped launch where [design] sets no launch_knots
 
 
-def _knots(params: Params, table: DesignTable) -> tuple[tuple[float, ...], float, float | None]:
+def knots_for(params: Params, table: DesignTable) -> tuple:
     """A shaped launch's knot times [s] (on the step grid, evenly over max_push_s,
-    default the config's push), its impulse [N s] (impulse_Ns, default the config's)
-    and thrust cap [N] (max_thrust_N or None)."""
+    default the config's push), its impulse [N s] (impulse_Ns, default the config's;
+    with min_impulse_Ns the least one), its thrust cap [N] (max_thrust_N or None) and
+    whether the impulse is free above its least."""
     launch, dt = table.launch, float(params.sim.dt)
     push = launch.get("max_push_s", float(params.launch.push))
     room = float(params.sim.duration) - float(params.launch.time)
@@ -427,7 +441,8 @@ def _knots(params: Params, table: DesignTable) -> tuple[tuple[float, ...], float
         f"at most {int(round(push / dt)) + 1} over {push:g} s at sim.dt = {dt:g} s",
     )
     times = tuple(float(k * dt) for k in steps)
-    impulse = launch.get("impulse_Ns", float(params.launch.impulse))
+    free = "min_impulse_Ns" in launch
+    impulse = launch.get("min_impulse_Ns", launch.get("impulse_Ns", float(params.launch.impulse)))
     cap = launch.get("max_thrust_N")
     check(
         "design.max_thrust_N",
@@ -436,7 +451,7 @@ def _knots(params: Params, table: DesignTable) -> tuple[tuple[float, ...], float
         f"> impulse / push = {impulse:g} N s / {times[-1]:g} s = {impulse / times[-1]:.6g} N "
         "(no push of that impulse and length stays under a lower cap)",
     )
-    return times, impulse, cap
+    return times, impulse, cap, free
 
 
 STEPS = 40
@@ -599,7 +614,7 @@ def run(
         table.vary,
         tuple(float(v) for v in x0),
         (tuple(float(v) for v in k0), tuple(float(v) for v in k0r)),
-        *(_knots(params, table) if shaped else ((), 0.0, None)),
+        *(knots_for(params, table) if shaped else ((), 0.0, None, False)),
     )
     full_hard = with_contact(params, "hard")
     if resume is not None:
@@ -626,11 +641,22 @@ def run(
     # The best uniform stiffness under the same constraints, at the same positions:
     # a log grid, then a finer one around its best feasible point.
     # Without free stiffnesses (a shaped launch alone) the comparison is the start: the
-    # config's gaskets with the flat push.
+    # config's gaskets with the config's push on the knots.
+    # A shaped launch starts from the config's push sampled at the knots, rescaled to
+    # the impulse: the config's own profile where the knots span its push. Knots past
+    # its end start at 5 % of its peak, not 0: the forces are exp(w), and a knot near
+    # zero has a gradient near zero and would never grow.
+    f0 = None
+    if shaped:
+        t = np.asarray(space.knot_times)
+        f0 = np.broadcast_to(np.asarray(params.launch.thrust_at(t), np.float64), t.shape)
+        f0 = np.where(t <= float(params.launch.push) + 1e-12, f0, 0.0)
+        f0 = np.maximum(f0, 0.05 * max(float(np.max(f0)), 1.0))
+
     def uniform_z(k):
         if "stiffness" not in table.vary:
-            return space.start(k0, k0r, x0)
-        return space.start(np.full(n, k), np.full(n, k), x0)
+            return space.start(k0, k0r, x0, f0)
+        return space.start(np.full(n, k), np.full(n, k), x0, f0)
 
     if resume is not None:
         k_uniform = resume.k_uniform
@@ -782,11 +808,15 @@ def as_dict(r: Result) -> dict:
 def report(r: Result) -> str:
     """The console table: baseline, best uniform and graded layouts in physical units."""
     gaskets = "stiffness" in r.vary or "positions" in r.vary
-    names = ("best uniform", "graded") if gaskets else ("flat push", "shaped")
+    names = ("best uniform", "graded") if gaskets else ("start", "shaped")
+    if gaskets and "launch" in r.vary:
+        names = ("best uniform", "graded+launch")
     cols = [("baseline", r.baseline), (names[0], r.uniform), (names[1], r.graded)]
     if r.rounded is not None:
         cols.append(("catalogue", r.rounded))
     what = "graded layout" if gaskets else "shaped launch"
+    if gaskets and "launch" in r.vary:
+        what = "graded layout with a shaped launch"
     lines = [
         f"{what}, n = {r.count}, w = {r.weight:g}, varying {' and '.join(r.vary)}"
         f"{', vibration weight ' + format(r.vibration_weight, 'g') if r.vibration_weight else ''}"

@@ -156,7 +156,7 @@ def _launch_space(p, **launch):
     n = int(p.gaskets.count)
     x0 = tuple(float(v) for v in np.asarray(p.gaskets.first + np.arange(n) * p.gaskets.spacing))
     k = tuple(float(v) for v in np.full(n, float(p.gaskets.stiffness)))
-    knots = graded._knots(p, table)
+    knots = graded.knots_for(p, table)
     return graded.Space(
         n, float(p.tube.length), graded.STIFFNESS, 0.05, table.vary, x0, (k, k), *knots
     )
@@ -180,6 +180,14 @@ def test_every_shaped_design_vector_holds_the_impulse_on_the_step_grid():
     flat = space.layout(jnp.asarray(space.start(None, None, None)))
     np.testing.assert_allclose(flat.knot_forces, 8736.0 / 0.1, rtol=1e-12)
     assert float(space.launch_violations(flat)[0]) == pytest.approx(8736.0 / 0.1 / 2e5 - 1)
+    # an impulse at least the config's: one more variable, never below it
+    free = _launch_space(p, min_impulse_Ns=8736.0)
+    assert free.size == graded.LAUNCH_KNOTS + 1
+    for scale in (0.1, 3.0, 30.0):
+        lay = free.layout(jnp.asarray(rng.normal(0, scale, free.size)))
+        assert float(graded.apply(p, lay).launch.impulse) >= 8736.0 * (1 - 1e-12)
+    start = free.layout(jnp.asarray(free.start(None, None, None, np.full(7, 2e5))))
+    assert float(graded.apply(p, start).launch.impulse) == pytest.approx(2e5 * 0.06, rel=1e-12)
     # the config's own push, flat: its constant profile
     same = _launch_space(p).layout(jnp.zeros(graded.LAUNCH_KNOTS))
     np.testing.assert_allclose(same.knot_forces, float(p.launch.force), rtol=1e-12)
@@ -195,6 +203,10 @@ def test_every_shaped_design_vector_holds_the_impulse_on_the_step_grid():
         ({"max_push_s": 0.7}, "design.max_push_s = 0.7: must be <= sim.duration - launch.time"),
         ({"launch_knots": 400}, "design.launch_knots = 400: must be an integer in [2, 64]"),
         ({"impulse_Ns": -1}, "design.impulse_Ns = -1: must be a number > 0"),
+        (
+            {"impulse_Ns": 9e3, "min_impulse_Ns": 8e3},
+            "design.min_impulse_Ns = 8000.0: must be left out where design.impulse_Ns fixes",
+        ),
     ],
 )
 def test_an_impossible_launch_table_is_one_line(table, needle):

@@ -14,6 +14,7 @@ EXPECT = {
     "03_batch_tradeoff.py": (["runs;", "valid separations;", "'strike':", "deg,"], 1),
     "04_robust_design.py": (["the largest elasticity is", "p90 margin", "across"], 2),
     "05_graded_design.py": (["graded over best uniform", "the catalogue over graded"], 2),
+    "06_launch_and_gaskets.py": (["the constant push", "graded + push over graded alone"], 1),
 }
 
 
