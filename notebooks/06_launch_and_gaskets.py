@@ -34,11 +34,11 @@ from IPython.display import Image, display
 jax.config.update("jax_enable_x64", True)
 from sepjax import xla_cpu; xla_cpu.configure()  # before the first computation (README, Speed)
 SMALL = os.environ.get("SEPJAX_NOTEBOOK_SMALL") == "1"
-# Small: the shortened case (RK4 step 0.25 ms), four gaskets whose positions vary, three
-# knots: every design has at most 8 variables and takes forward-mode gradients. Full:
+# Small: the shortened case (RK4 step 0.25 ms), four gaskets whose positions vary, two
+# knots: every design has at most 7 variables and takes forward-mode gradients. Full:
 # the default case, 20 gaskets with a stiffness each per wall, seven knots.
 SHORT = ["sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4"] if SMALL else []
-COUNT, KNOTS, STEPS = (4, 3, 3) if SMALL else (20, 7, 40)
+COUNT, KNOTS, STEPS = (4, 2, 3) if SMALL else (20, 7, 40)
 GASKETS = ["positions"] if SMALL else ["stiffness"]
 
 # %%
@@ -50,7 +50,8 @@ from sepjax.integrate import simulate
 
 base, _ = prepare(Config.load(None, [*SHORT, f"gaskets.count={COUNT}"]))
 v_exit = float(simulate(base).metrics.exit_speed)
-limits = {"min_exit_speed_mps": v_exit, "launch_knots": KNOTS}
+floor = {"min_exit_speed_mps": v_exit}  # a limit on every run
+knots = {"launch_knots": KNOTS}  # a shaped launch's own key
 print(f"the constant push: impulse {float(base.launch.impulse):.0f} N s over "
       f"{float(base.launch.duration):g} s, exit speed {v_exit:.4f} m/s")
 
@@ -59,11 +60,12 @@ print(f"the constant push: impulse {float(base.launch.impulse):.0f} N s over "
 # the exit speed at least the constant push's.
 
 # %%
-alone = graded.run(base, DesignTable.read(limits | {"vary": ["launch"]}), 0.5, steps=STEPS)
+alone = graded.run(base, DesignTable.read(floor | knots | {"vary": ["launch"]}), 0.5, steps=STEPS)
 print(graded.report(alone))
 work = Path(tempfile.mkdtemp())
 graded.write(work, alone)
-display(Image(filename=str(work / "launch.png")))
+if (work / "launch.png").is_file():  # written where a push met every limit
+    display(Image(filename=str(work / "launch.png")))
 
 # %% [markdown]
 # Then the graded layout alone (a stiffness per gasket and per wall; in the small run
@@ -71,15 +73,23 @@ display(Image(filename=str(work / "launch.png")))
 # floor.
 
 # %%
-stiff = graded.run(base, DesignTable.read(limits | {"vary": GASKETS}), 0.5, steps=STEPS)
-joint = graded.run(base, DesignTable.read(limits | {"vary": [*GASKETS, "launch"]}), 0.5, steps=STEPS)
+stiff = graded.run(base, DesignTable.read(floor | {"vary": GASKETS}), 0.5, steps=STEPS)
+
+# %%
+joint = graded.run(
+    base, DesignTable.read(floor | knots | {"vary": [*GASKETS, "launch"]}), 0.5, steps=STEPS
+)
 print(graded.report(joint))
 
 # %%
 for name, r in (("push alone", alone), ("graded alone", stiff), ("graded + push", joint)):
     c = r.graded
+    if c is None:
+        print(f"{name:14s}: no design met the exit-speed floor in hard contact")
+        continue
     m = c.metrics
     print(f"{name:14s}: hard-mode J {c.objective:.4f}, pitch {m['pitch_sub_deg']:.3f} deg, "
           f"combined load {m['peak_load_N'] / 1e3:.2f} kN, exit speed "
-          f"{m['exit_speed_mps']:.4f} m/s, feasible {c.feasible}")
-print(f"graded + push over graded alone: {joint.graded.objective / stiff.graded.objective:.3f}")
+          f"{m['exit_speed_mps']:.4f} m/s")
+if joint.graded is not None and stiff.graded is not None:
+    print(f"graded + push over graded alone: {joint.graded.objective / stiff.graded.objective:.3f}")

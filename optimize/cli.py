@@ -322,9 +322,9 @@ def _start(a, write: bool):
     weights = np.linspace(0, 1, a.pareto) if a.pareto is not None else [a.weight]
     steps = a.steps or loop.STEPS
     design = cfg.values.get("design", {})
-    setup, refs = loop.prepare(
-        base, weights, temperature=a.temperature, table=DesignTable.read(design)
-    )
+    table = DesignTable.read(design)
+    table.check_launch(False)
+    setup, refs = loop.prepare(base, weights, temperature=a.temperature, table=table)
     s = _settings(a, weights, refs, steps) | {"design": design}
     if write:
         out.mkdir(parents=True, exist_ok=True)

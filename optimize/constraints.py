@@ -154,6 +154,11 @@ class DesignTable:
             step = float(step) / 1e3
         return cls(limits, stiffness, gap, count, vary, grades, step, launch)
 
+    def check_launch(self, shaped: bool) -> None:
+        """A one-line ValueError for a shaped launch's key in a run without one."""
+        for k, v in self.launch.items():
+            check(f"design.{k}", v, shaped, "set only with --launch shaped (a shaped launch)")
+
     @property
     def keys(self) -> tuple[str, ...]:
         """The limits' keys, in CONSTRAINTS' order (static in a program)."""

@@ -227,10 +227,10 @@ def lagrangian(j, g, lam):
 
 
 # Designs of at most this many variables take forward-mode gradients, larger ones
-# reverse mode: K tangents cost about 0.7 + 1.6 K forward rollouts (5.3 × at K = 3),
-# the checkpointed reverse pass 12.7 × (benchmarks/RESULTS.md), so they cross near
-# K = 7.5.
-FORWARD_MAX = 8
+# reverse mode: K tangents cost about 0.7 + 1.6 K forward rollouts (measured 5.3 × at
+# K = 3), the checkpointed reverse pass 12.7 × (benchmarks/RESULTS.md), so they cross
+# near K = 7.5.
+FORWARD_MAX = 7
 
 
 def make_step(space: Space, params: Params, goal: Goal, limits: dict):
@@ -434,6 +434,7 @@ def knots_for(params: Params, table: DesignTable) -> tuple:
     )
     m = launch.get("launch_knots", LAUNCH_KNOTS)
     steps = np.rint(np.linspace(0.0, push, m) / dt)
+    steps[-1] = np.floor(push / dt + 1e-9)  # the push ends on a step, not past max_push_s
     check(
         "design.launch_knots",
         m,
@@ -594,6 +595,7 @@ def run(
     exit plus 5 %); every reported candidate is scored on the full run.
     ``checkpoint(Progress)`` is called every ``checkpoint_every`` steps and on Ctrl-C;
     ``resume`` continues from one (the same params, table and settings)."""
+    table.check_launch("launch" in table.vary)
     n = int(round(float(params.gaskets.count)))
     limits = table.limits
     x0 = np.asarray(geo.slot_positions(params.gaskets))[:n]
@@ -618,6 +620,13 @@ def run(
     )
     full_hard = with_contact(params, "hard")
     if resume is not None:
+        check(
+            "--resume",
+            np.size(resume.z),
+            np.size(resume.z) == space.size,
+            f"a checkpoint of {space.size} design variables, as this run has (it was "
+            "written by another version or another [design]; start a new run)",
+        )
         h0, s0 = resume.goals
         search_steps = resume.search_steps
     else:
@@ -738,7 +747,10 @@ def run(
     )
     if graded is not None and catalogue:
         evaluate = make_layout_score(with_contact(short, "hard"), h0, limits, space)
-        final, evaluations = round_to_catalogue(final, grades, table.position_step, space, evaluate)
+        grades_used = grades if "stiffness" in table.vary else None  # fixed k stay as given
+        final, evaluations = round_to_catalogue(
+            final, grades_used, table.position_step, space, evaluate
+        )
         rounded = _candidate(params, final, h0, limits, launch)
         if not rounded.feasible:
             final = None
@@ -891,6 +903,7 @@ def save_checkpoint(out: Path, at) -> None:
         history_step=np.asarray([r["step"] for r in h], np.int64),
         history_hard=np.asarray([r["hard_objective"] for r in h], np.float64),
         history_feasible=np.asarray([r["hard_feasible"] for r in h], bool),
+        history_taken=np.asarray([r.get("step_taken", True) for r in h], bool),
         history_smooth=np.asarray(
             [np.nan if r["smooth_objective"] is None else r["smooth_objective"] for r in h],
             np.float64,
@@ -922,6 +935,7 @@ def load_checkpoint(out: Path):
     opt_state = jax.tree_util.tree_unflatten(
         treedef, [d[f"opt_{i}"] for i in range(treedef.num_leaves)]
     )
+    taken = d.get("history_taken", np.ones(len(d["history_step"]), bool))
     history = [
         {
             "step": int(s),
@@ -929,8 +943,13 @@ def load_checkpoint(out: Path):
             "hard_feasible": bool(ok),
             "smooth_objective": None if np.isnan(v) else float(v),
         }
-        for s, j, ok, v in zip(
-            d["history_step"], d["history_hard"], d["history_feasible"], d["history_smooth"]
+        | ({} if np.isnan(v) else {"step_taken": bool(t)})
+        for s, j, ok, v, t in zip(
+            d["history_step"],
+            d["history_hard"],
+            d["history_feasible"],
+            d["history_smooth"],
+            taken,
         )
     ]
     best = [

@@ -582,12 +582,18 @@ class Launch(_Leaves):
         145600.0,
         "N",
         range=NONNEGATIVE,
-        doc="launch thrust f along the sub-vehicle axis at its tail",
+        doc="launch thrust f along the sub-vehicle axis at its tail (the constant "
+        "profile's; a piecewise one reads `forces`)",
         source="paper, Table 2",
         symbol="f",
     )
     duration: float = key(
-        0.06, "s", range=POSITIVE, doc="t_h", source="paper, Table 2", symbol="t_h"
+        0.06,
+        "s",
+        range=POSITIVE,
+        doc="t_h, the push's length (a piecewise push ends at its last knot)",
+        source="paper, Table 2",
+        symbol="t_h",
     )
     time: float = key(
         0.5, "s", range=NONNEGATIVE, doc="t_0, end of stage 1", source="assumed", symbol="t_0"

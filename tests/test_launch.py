@@ -193,6 +193,21 @@ def test_every_shaped_design_vector_holds_the_impulse_on_the_step_grid():
     np.testing.assert_allclose(same.knot_forces, float(p.launch.force), rtol=1e-12)
 
 
+def test_the_push_never_outlasts_max_push_s_and_needs_a_shaped_launch():
+    from optimize import constraints
+
+    p = make_params(*SHORT)  # dt = 0.25 ms: 0.0801 s is 320.4 steps
+    t = _launch_space(p, max_push_s=0.0801, launch_knots=5).knot_times
+    assert t[-1] == pytest.approx(0.08) and t[-1] <= 0.0801
+    table = constraints.DesignTable.read({"max_thrust_N": 2e5, "min_clearance_mm": 10.0})
+    with pytest.raises(ValueError) as e:
+        table.check_launch(False)
+    assert str(e.value) == (
+        "design.max_thrust_N = 200000.0: must be set only with --launch shaped (a shaped launch)"
+    )
+    table.check_launch(True)
+
+
 @pytest.mark.parametrize(
     "table, needle",
     [
@@ -218,14 +233,15 @@ def test_an_impossible_launch_table_is_one_line(table, needle):
 @pytest.mark.slow
 def test_a_shaped_launch_run_keeps_its_limits_and_simulate_reproduces_it(tmp_path):
     """``python -m optimize --launch shaped`` on the short case, 2 steps, under a
-    thrust cap and an exit-speed floor: the returned push holds the impulse, stays
-    under the cap, and best.toml simulates to the reported metrics."""
+    thrust cap below the free push's peaks and an exit-speed floor: the returned push
+    holds the impulse, stays under the cap, and best.toml simulates to the reported
+    metrics."""
     import json
 
     from optimize import cli
 
     cfg = tmp_path / "design.toml"
-    cfg.write_text("[design]\nmax_thrust_N = 1.8e5\nmin_exit_speed_mps = 6.3\nlaunch_knots = 5\n")
+    cfg.write_text("[design]\nmax_thrust_N = 1.6e5\nmin_exit_speed_mps = 6.3\nlaunch_knots = 5\n")
     out = tmp_path / "run"
     sets = [a for s in SHORT for a in ("--set", s)]
     argv = [str(cfg), "--weight", "0.5", "--launch", "shaped", "--steps", "2", "--out", str(out)]
@@ -233,7 +249,7 @@ def test_a_shaped_launch_run_keeps_its_limits_and_simulate_reproduces_it(tmp_pat
     r = json.loads((out / "result.json").read_text())
     assert r["launch"] == "shaped" and r["graded"]["feasible"]
     lay = r["graded"]["layout"]
-    assert max(lay["launch_forces"]) <= 1.8e5
+    assert max(lay["launch_forces"]) <= 1.6e5  # 2 free steps here reach 189 kN
     assert lay["impulse_Ns"] == pytest.approx(8736.0, rel=1e-12)
     rows = {c["key"]: c for c in r["graded"]["constraints"]}
     assert set(rows) == {"min_exit_speed_mps", "max_thrust_N"}
