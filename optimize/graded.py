@@ -903,7 +903,7 @@ def save_checkpoint(out: Path, at) -> None:
         history_step=np.asarray([r["step"] for r in h], np.int64),
         history_hard=np.asarray([r["hard_objective"] for r in h], np.float64),
         history_feasible=np.asarray([r["hard_feasible"] for r in h], bool),
-        history_taken=np.asarray([r.get("step_taken", True) for r in h], bool),
+        history_taken=np.asarray([float(r.get("step_taken", np.nan)) for r in h], np.float64),
         history_smooth=np.asarray(
             [np.nan if r["smooth_objective"] is None else r["smooth_objective"] for r in h],
             np.float64,
@@ -935,7 +935,7 @@ def load_checkpoint(out: Path):
     opt_state = jax.tree_util.tree_unflatten(
         treedef, [d[f"opt_{i}"] for i in range(treedef.num_leaves)]
     )
-    taken = d.get("history_taken", np.ones(len(d["history_step"]), bool))
+    taken = d.get("history_taken", np.full(len(d["history_step"]), np.nan))  # NaN: not kept
     history = [
         {
             "step": int(s),
@@ -943,7 +943,7 @@ def load_checkpoint(out: Path):
             "hard_feasible": bool(ok),
             "smooth_objective": None if np.isnan(v) else float(v),
         }
-        | ({} if np.isnan(v) else {"step_taken": bool(t)})
+        | ({} if np.isnan(t) else {"step_taken": bool(t)})
         for s, j, ok, v, t in zip(
             d["history_step"],
             d["history_hard"],

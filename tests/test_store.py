@@ -59,7 +59,14 @@ def test_a_graded_checkpoint_restores_the_progress(tmp_path):
     goal = graded.Goal(0.5, 0.25, 0.03, 1.7e4, 450.0, (4e-4, 180.0))
     history = [
         {"step": 0, "hard_objective": 0.8, "hard_feasible": True, "smooth_objective": 0.7},
-        {"step": 1, "hard_objective": 0.6, "hard_feasible": False, "smooth_objective": None},
+        {
+            "step": 1,
+            "hard_objective": 0.7,
+            "hard_feasible": True,
+            "smooth_objective": 0.65,
+            "step_taken": False,  # a skipped step (non-finite gradient) stays counted
+        },
+        {"step": 2, "hard_objective": 0.6, "hard_feasible": False, "smooth_objective": None},
     ]
     at = graded.Progress(
         2,
