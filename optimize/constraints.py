@@ -23,6 +23,7 @@ import numpy as np
 
 from sepjax import metrics as mx
 from sepjax.keys import check
+from sepjax.params import impulse_of
 
 # [design] limit keys: (summary metric, "min" or "max" bound).
 CONSTRAINTS = {
@@ -218,7 +219,7 @@ def launch_rows(times, forces, launch: dict) -> list[dict]:
     max_thrust_N, the impulse against impulse_Ns (held equal) or min_impulse_Ns (at
     least), the push against max_push_s."""
     t, f = np.asarray(times, np.float64), np.asarray(forces, np.float64)
-    impulse = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)))
+    impulse = float(impulse_of(t, f))
     values = {
         "max_thrust_N": float(np.max(f)),
         "impulse_Ns": impulse,

@@ -38,7 +38,7 @@ from sepjax import metrics as mx
 from sepjax.files import atomic_write
 from sepjax.integrate import rollout
 from sepjax.keys import check
-from sepjax.params import Params, with_contact
+from sepjax.params import Params, impulse_of, with_contact
 
 # The uniform optimiser's stiffness bounds [N/m] and its least spacing [m] (design.Bounds),
 # the defaults where [design] sets none.
@@ -112,7 +112,7 @@ class Space:
         t = np.asarray(self.knot_times)
         w = z[at : at + t.size]
         p = jnp.exp(w - jnp.max(w))
-        area = jnp.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t))
+        area = impulse_of(t, p)
         impulse = self.impulse
         if self.impulse_free:
             impulse = impulse * (1.0 + jax.nn.softplus(z[at + t.size]))
@@ -138,10 +138,9 @@ class Space:
             f = np.ones(len(self.knot_times)) if forces is None else np.asarray(forces)
             launch = [np.log(f / np.max(f))]
             if self.impulse_free:  # the start's own impulse where it is above the least
-                t = np.asarray(self.knot_times)
                 ratio = 1.0
                 if forces is not None:
-                    ratio = np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)) / self.impulse
+                    ratio = impulse_of(np.asarray(self.knot_times), f) / self.impulse
                 launch.append([np.log(np.expm1(max(ratio - 1.0, 1e-6)))])
         if "positions" in self.vary:
             x = np.asarray(positions, np.float64)
@@ -286,26 +285,25 @@ def make_score(space: Space, params: Params, goal: Goal, limits: dict):
 
 
 def make_layout_score(params: Params, goal: Goal, limits: dict, space: Space):
-    """The hard-contact score of a Layout: (J, g, Metrics), jitted once per set of
-    knot times (they fix the profile's shape); limit values as data."""
+    """The jitted hard-contact score of a Layout: (J, g, Metrics); limit values as data,
+    the knot times (with a shaped launch) the space's."""
     keys = tuple(limits)
-    jitted = {}
+    knots = np.asarray(space.knot_times) if "launch" in space.vary else None
 
-    def score(lay: Layout):
-        times = None if lay.knot_times is None else tuple(float(v) for v in lay.knot_times)
-        if times not in jitted:
+    @jax.jit
+    def score(k_left, k_right, x, forces, values):
+        lay = Layout(k_left, k_right, x, knots, forces)
+        return _scored(apply(params, lay), goal, keys, values, space.launch_violations(lay))
 
-            def run(k_left, k_right, x, forces, values):
-                knots = None if times is None else np.asarray(times)
-                lay = Layout(k_left, k_right, x, knots, forces)
-                launch_g = space.launch_violations(lay)
-                return _scored(apply(params, lay), goal, keys, values, launch_g)
+    values = _limit_values(limits)
 
-            jitted[times] = jax.jit(run)
-        arrays = [None if v is None else jnp.asarray(v, jnp.float64) for v in lay]
-        return jitted[times](*arrays[:3], arrays[4], _limit_values(limits))
+    def evaluate(lay: Layout):
+        k_left, k_right, x, _, forces = (
+            None if v is None else jnp.asarray(v, jnp.float64) for v in lay
+        )
+        return score(k_left, k_right, x, forces, values)
 
-    return score
+    return evaluate
 
 
 def _scored(params: Params, goal: Goal, keys, values, launch_g):

@@ -543,6 +543,11 @@ class Gaskets(_Leaves):
 LAUNCH_PROFILES = ("constant", "piecewise")
 
 
+def impulse_of(times, forces):
+    """∫ f dt of a push linear between knots (M,) [s, N] → [N s]; numpy or traced."""
+    return (0.5 * (forces[1:] + forces[:-1]) * (times[1:] - times[:-1])).sum()
+
+
 @pytree_dataclass
 class Launch(_Leaves):
     """Launch thrust from ``time`` t_0 [s]: ``force`` f [N] for ``duration`` t_h [s]
@@ -656,8 +661,7 @@ class Launch(_Leaves):
     def impulse(self):
         """∫ f dt over the push [N s]."""
         if self.profile == "piecewise":
-            t, f = self.times, self.forces
-            return jnp.sum(0.5 * (f[1:] + f[:-1]) * (t[1:] - t[:-1]))
+            return impulse_of(self.times, self.forces)
         return self.force * self.duration
 
     def thrust_at(self, s):
