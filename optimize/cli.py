@@ -9,11 +9,14 @@ python -m optimize [CONFIG] --weight W --evaluate [--design stiffness=..,count=.
 python -m optimize [CONFIG] --pareto K --steps N --out DIR
 python -m optimize --resume DIR [--steps N]
 python -m optimize CONFIG --weight W --robust mean|cvar:0.9 [--samples M] --out DIR
+python -m optimize CONFIG --weight W --layout graded --robust cvar:0.9 [--samples M] --out DIR
 
 With --robust, CONFIG's [uncertainty] table gives the launch conditions
 (MODEL.md §13): the nominal optimum is found first, then refined against the
 mean or the CVaR of J over M sampled conditions, and both designs are scored
-in hard mode on a fresh sample of 256 conditions (result.json).
+in hard mode on a fresh sample of 256 conditions (result.json). With --layout
+graded, the graded run's every J is the measure over the M conditions and every
+[design] limit holds in each of them (MODEL.md §13).
 """
 
 from __future__ import annotations
@@ -776,24 +779,53 @@ def _resumes_graded(a) -> bool:
     return path is not None and path.is_file() and store.read_json(path).get("layout") == "graded"
 
 
+def _graded_robust(cfg: Config, base, s: dict):
+    """The Robust of ``--layout graded --robust``: the config's [uncertainty] drawn on
+    the run's own gasket slots, M search conditions and the fresh ones. ``cfg`` is the
+    user's config, not the run's config.toml: that one holds the nominal trim, and each
+    condition derives and trims from what the user left to derive."""
+    from optimize import graded
+
+    unc = un.of_config(cfg)
+    if unc is None or not unc.distributions:
+        raise ConfigError(
+            "--robust: the config has no [uncertainty] table naming a key "
+            '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)'
+        )
+    m = s["samples"] or unc.samples
+    fresh_seed = unc.seed + robust.FRESH_SEED_OFFSET
+    return graded.Robust(
+        robust.parse_measure(s["robust"]),
+        robust.conditions(cfg, unc, base, m, unc.seed, pad=False),
+        robust.conditions(cfg, unc, base, s["fresh_samples"], fresh_seed, block=m, pad=False),
+        unc.seed,
+        fresh_seed,
+    )
+
+
 def _graded(a) -> int:
-    """``--layout graded``: one process; the result table on stdout."""
+    """``--layout graded``: one process; the result table on stdout. With ``[design]
+    count = [lo, hi]``, one graded run per count in ``DIR/count-N/`` and the best of
+    them at the top."""
     from optimize import graded
 
     if a.weight is None and a.resume is None:
         raise ConfigError(
             "--weight: required with --layout graded or --launch shaped (a number in [0, 1])"
         )
-    if a.robust is not None or a.pareto is not None:
-        raise ConfigError("--layout graded: runs one weight, without --robust or --pareto yet")
+    if a.pareto is not None:
+        raise ConfigError("--layout graded: runs one weight, without --pareto yet")
+    if a.robust_steps is not None or a.nominal is not None:
+        raise ConfigError(
+            "--robust-steps, --nominal: the uniform robust optimiser's; with --layout graded "
+            "--robust, --steps sets the robust search's steps"
+        )
     if not (math.isfinite(a.vibration_weight) and a.vibration_weight >= 0):
         _bad("--vibration-weight", a.vibration_weight, ">= 0")
-    resume = None
     if a.resume is not None:
         out = a.resume
         s = store.read_json(out / "run.json")
         cfg = Config.load(out / "config.toml")
-        resume = graded.load_checkpoint(out)
         if a.steps is not None and a.steps != s["steps"]:
             s["steps"] = a.steps  # the schedule's length from now on, for a later resume too
             write_json(out / "run.json", s)
@@ -809,40 +841,56 @@ def _graded(a) -> int:
             "temperature": a.temperature,
             "checkpoint_every": a.checkpoint_every,
             "design": cfg.values.get("design", {}),
+            # the user's config: robust conditions and other counts derive and trim from
+            # it (config.toml holds the nominal trim and the config's count's layout)
+            "source": {"values": cfg.values, "base_dir": str(cfg.base_dir.resolve())},
         }
+        if a.robust is not None:
+            s |= {"robust": a.robust, "samples": a.samples, "fresh_samples": a.fresh_samples}
     table = DesignTable.read(s["design"])
     if s.get("launch") == "shaped":  # the knot forces join what varies, or vary alone
         vary = table.vary if s.get("gaskets", "graded") == "graded" else ()
         table = dataclasses.replace(
             table, vary=tuple(v for v in vary if v != "launch") + ("launch",)
         )
+    source = None if "source" not in s else Config(s["source"]["values"], s["source"]["base_dir"])
+    counts = [table.count]
     if isinstance(table.count, tuple):
-        raise ConfigError(
-            f"design.count = {list(table.count)}: --layout graded needs one "
-            "integer count >= 2 (it does not search a range of counts yet)"
-        )
-    if table.count is not None:
+        counts = list(range(table.count[0], table.count[1] + 1))
+    if table.count is not None and len(counts) == 1:
         cfg = cfg.with_values(gaskets={"count": table.count})
     base, _ = prepare(cfg)
+    robust_run = s.get("robust") is not None
+    extra = {"uncertainty": source.values["uncertainty"]} if robust_run else {}
     if a.resume is None:
         out = out_dir(a.out, a.force)
         out.mkdir(parents=True, exist_ok=True)
-        store.write_toml(out / "config.toml", as_run(base))
+        store.write_toml(out / "config.toml", as_run(base) | extra)
         write_json(out / "run.json", s)
     t0 = time.perf_counter()
-    r = graded.run(
-        base,
-        table,
-        s["weight"],
-        vibration_weight=s["vibration_weight"],
-        steps=s["steps"],
-        temperature=s["temperature"],
-        progress=True,
-        resume=resume,
-        checkpoint=lambda at: graded.save_checkpoint(out, at),
-        checkpoint_every=s["checkpoint_every"],
-    )
-    graded.write(out, r, plots=not a.no_plots)
+    if len(counts) == 1:
+        resume = graded.load_checkpoint(out) if a.resume is not None else None
+        rob = _graded_robust(source, base, s) if robust_run else None
+        r = _graded_count(a, s, base, table, out, resume, rob, extra)
+        results = {r.count: r}
+    else:  # each count a graded run of its own, from the user's config at that count
+        ref, _ = prepare(source)  # the config's own layout: every count's baseline
+        reference = (ref, _graded_robust(source, ref, s) if robust_run else None)
+        results = {}
+        for n in counts:
+            sub = out / f"count-{n}"
+            sub.mkdir(exist_ok=True)
+            resume = graded.load_checkpoint(sub) if (sub / "checkpoint.npz").is_file() else None
+            base_n, _ = prepare(source.with_values(gaskets={"count": n}))
+            rob_n = _graded_robust(source, base_n, s) if robust_run else None
+            print(f"optimize: count {n} of {counts[0]}..{counts[-1]}", file=sys.stderr)
+            table_n = dataclasses.replace(table, count=n)
+            results[n] = _graded_count(a, s, base_n, table_n, sub, resume, rob_n, extra, reference)
+            if results[n].interrupted:
+                break
+        r = graded.best_of_counts(results)
+        graded.write(out, r, plots=not a.no_plots, extra=extra, counts=results)
+        print(graded.count_lines(results, r.count), file=sys.stderr)
     print(graded.report(r))
     for line in r.at_bounds:
         print(f"optimize: warning: {line}", file=sys.stderr)
@@ -853,10 +901,11 @@ def _graded(a) -> int:
             file=sys.stderr,
         )
     print(
-        f"optimize: {r.steps} steps in {time.perf_counter() - t0:.1f} s; wrote {out}/",
+        f"optimize: {sum(x.steps for x in results.values())} steps in "
+        f"{time.perf_counter() - t0:.1f} s; wrote {out}/",
         file=sys.stderr,
     )
-    if r.interrupted:
+    if any(x.interrupted for x in results.values()):
         print(
             f"optimize: interrupted; kept the best layout so far; continue with "
             f"python -m optimize --resume {out}",
@@ -878,6 +927,29 @@ def _graded(a) -> int:
         )
         return EXIT_FAILED
     return 0
+
+
+def _graded_count(a, s: dict, base, table, out: Path, resume, rob, extra: dict, reference=None):
+    """One graded run at ``table.count`` (base's count) into ``out``, with its
+    checkpoints; ``reference`` as in ``graded.run``."""
+    from optimize import graded
+
+    r = graded.run(
+        base,
+        table,
+        s["weight"],
+        vibration_weight=s["vibration_weight"],
+        steps=s["steps"],
+        temperature=s["temperature"],
+        progress=True,
+        resume=resume,
+        checkpoint=lambda at: graded.save_checkpoint(out, at),
+        checkpoint_every=s["checkpoint_every"],
+        rob=rob,
+        reference=reference,
+    )
+    graded.write(out, r, plots=not a.no_plots, extra=extra)
+    return r
 
 
 def main(argv=None) -> int:

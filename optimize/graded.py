@@ -21,6 +21,7 @@ never returned.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from pathlib import Path
 from typing import NamedTuple
@@ -31,8 +32,16 @@ import numpy as np
 import optax
 
 from optimize import design as dz
+from optimize import robust as rb
 from optimize import table as design_table
-from optimize.constraints import DesignTable, feasible, launch_rows, rows, violations
+from optimize.constraints import (
+    CONSTRAINTS,
+    DesignTable,
+    feasible,
+    launch_rows,
+    rows,
+    violations,
+)
 from sepjax import geometry as geo
 from sepjax import metrics as mx
 from sepjax.files import atomic_write
@@ -174,6 +183,64 @@ def apply(params: Params, lay: Layout) -> Params:
 
 
 @dataclasses.dataclass(frozen=True)
+class Robust:
+    """``--robust`` with a graded layout (MODEL.md §13): J is ``measure`` of the hard J
+    over the M search ``conditions`` (each normalised by the nominal baseline), and
+    every [design] limit holds in each of them; ``fresh`` (seed ``fresh_seed``) scores
+    the chosen layouts again on the full run."""
+
+    measure: rb.Measure
+    conditions: rb.Conditions
+    fresh: rb.Conditions
+    seed: int
+    fresh_seed: int
+
+
+def _under(params: Params, lay: Layout, sections: dict, factor) -> Params:
+    """``params`` in one condition (its sections) with ``lay`` applied; the condition's
+    relative k change per gasket (n,) acts on both walls' k (None: none)."""
+    q = apply(params.replace(**sections), lay)
+    if factor is None:
+        return q
+    g = q.gaskets
+    return q.replace(
+        gaskets=g.replace(
+            stiffness=g.stiffness * (1.0 + factor),
+            stiffness_right=g.stiffness_right * (1.0 + factor),
+        )
+    )
+
+
+def _metrics_of(params: Params, lay: Layout, tau, c: rb.Conditions | None, reverse: bool = False):
+    """The Metrics of ``lay``: nominal (``c`` None) or (M,) under each condition of ``c``.
+    Under reverse mode the conditions run one after another, each rollout checkpointed,
+    so the backward pass holds one condition's residuals, not M."""
+    if c is None:
+        return rollout(apply(params, lay), temperature=tau).metrics
+
+    def one(cond):
+        return rollout(_under(params, lay, *cond), temperature=tau).metrics
+
+    if reverse:
+        return jax.lax.map(jax.checkpoint(one), (c.sections, c.factor))
+    return jax.vmap(one)((c.sections, c.factor))
+
+
+def _combined(goal: Goal, m: mx.Metrics, keys, values, rob: Robust | None):
+    """(J, g (L,)) of Metrics: nominal, or the measure of J and the worst g over the
+    conditions (M,)."""
+    j, g = goal.value(m), violations(m, keys, values)
+    if rob is None:
+        return j, g
+    return rb.aggregate(j, rob.measure), (jnp.max(g, axis=-1) if keys else g)
+
+
+def _worst(m: mx.Metrics) -> int:
+    """The status of one run, or the worst of a batch's."""
+    return int(np.max(mx.status(m)))
+
+
+@dataclasses.dataclass(frozen=True)
 class Goal:
     """J = w P/P₀ + (1 − w) F/F₀ + v V/V₀ (MODEL.md §9), references in one contact mode."""
 
@@ -226,29 +293,36 @@ def lagrangian(j, g, lam):
 
 
 # Designs of at most this many variables take forward-mode gradients, larger ones
-# reverse mode: K tangents cost about 0.7 + 1.6 K forward rollouts (measured 5.3 × at
-# K = 3), the checkpointed reverse pass 12.7 × (benchmarks/RESULTS.md), so they cross
-# near K = 7.5.
+# reverse mode. benchmarks/gradient_k.py (default case, commands' path; RESULTS.md):
+# one gradient costs 3.1 forward rollouts in forward mode at K = 3, 5.5 at K = 10,
+# 9.0 at K = 20 and 57 at K = 40; 3.1-3.3 in reverse mode at any K. Per gradient they
+# cross at K = 3, but the reverse program compiles in about 115 s against 25-33 s:
+# over a 40-step run from a cold cache forward mode is the faster up to K = 20, from
+# a warm one reverse mode from K = 4. At 7 a cold run saves about 70 s and a warm one
+# loses about 20 s.
 FORWARD_MAX = 7
 
 
-def make_step(space: Space, params: Params, goal: Goal, limits: dict):
+def make_step(space: Space, params: Params, goal: Goal, limits: dict, rob: Robust | None = None):
     """The jitted Adam step in smooth contact: (z, opt state, λ, lr) → (z', state',
     λ', J, g); forward mode for at most FORWARD_MAX variables, else reverse mode
-    (``jax.value_and_grad``) through the checkpointed rollout.
+    (``jax.value_and_grad``) through the checkpointed rollout. With ``rob``, J and g
+    are the robust ones over its search conditions.
     The limits' values are data of the program: other values reuse its compilation."""
     adam = optax.scale_by_adam()
     keys = tuple(limits)
+    reverse = space.size > FORWARD_MAX
+    c = None if rob is None else rob.conditions
 
     def f(z, lam, values):
         lay = space.layout(z)
-        m = rollout(apply(params, lay), temperature=goal.temperature).metrics
-        j = goal.value(m)
-        g = jnp.concatenate([violations(m, keys, values), space.launch_violations(lay)])
+        m = _metrics_of(params, lay, goal.temperature, c, reverse)
+        j, g = _combined(goal, m, keys, values, rob)
+        g = jnp.concatenate([g, space.launch_violations(lay)])
         return lagrangian(j, g, lam), (j, g)
 
     def value_and_grad(z, lam, values):
-        if space.size > FORWARD_MAX:
+        if reverse:
             return jax.value_and_grad(f, has_aux=True)(z, lam, values)
         grad, aux = jax.jacfwd(f, has_aux=True)(z, lam, values)
         return (None, aux), grad
@@ -271,29 +345,32 @@ def _limit_values(limits: dict) -> jnp.ndarray:
     return jnp.asarray(list(limits.values()), jnp.float64)
 
 
-def make_score(space: Space, params: Params, goal: Goal, limits: dict):
-    """The jitted hard-contact score of z: (J, g, Metrics); limit values as data."""
+def make_score(space: Space, params: Params, goal: Goal, limits: dict, rob: Robust | None = None):
+    """The jitted hard-contact score of z: (J, g, Metrics (M,) with ``rob``); limit
+    values as data."""
     keys = tuple(limits)
 
     @jax.jit
     def score(z, values):
         lay = space.layout(z)
-        return _scored(apply(params, lay), goal, keys, values, space.launch_violations(lay))
+        return _scored(params, lay, goal, keys, values, space.launch_violations(lay), rob)
 
     values = _limit_values(limits)
     return lambda z: score(z, values)
 
 
-def make_layout_score(params: Params, goal: Goal, limits: dict, space: Space):
+def make_layout_score(
+    params: Params, goal: Goal, limits: dict, space: Space, rob: Robust | None = None
+):
     """The jitted hard-contact score of a Layout: (J, g, Metrics); limit values as data,
-    the knot times (with a shaped launch) the space's."""
+    the knot times (with a shaped launch) the space's; robust with ``rob``."""
     keys = tuple(limits)
     knots = np.asarray(space.knot_times) if "launch" in space.vary else None
 
     @jax.jit
     def score(k_left, k_right, x, forces, values):
         lay = Layout(k_left, k_right, x, knots, forces)
-        return _scored(apply(params, lay), goal, keys, values, space.launch_violations(lay))
+        return _scored(params, lay, goal, keys, values, space.launch_violations(lay), rob)
 
     values = _limit_values(limits)
 
@@ -306,9 +383,30 @@ def make_layout_score(params: Params, goal: Goal, limits: dict, space: Space):
     return evaluate
 
 
-def _scored(params: Params, goal: Goal, keys, values, launch_g):
-    m = rollout(params, temperature=goal.temperature).metrics
-    return goal.value(m), jnp.concatenate([violations(m, keys, values), launch_g]), m
+def _scored(params: Params, lay: Layout, goal: Goal, keys, values, launch_g, rob):
+    m = _metrics_of(params, lay, goal.temperature, None if rob is None else rob.conditions)
+    j, g = _combined(goal, m, keys, values, rob)
+    return j, jnp.concatenate([g, launch_g]), m
+
+
+@functools.partial(jax.jit, static_argnames=("times",))
+def _metrics_under(params: Params, k_left, k_right, x, forces, c: rb.Conditions, tau, times=None):
+    """Metrics (M,) of a layout (k (n,) per wall [N/m], x (n,) [m], knot forces at the
+    static knot ``times`` or None) under each condition of ``c``."""
+    lay = Layout(k_left, k_right, x, None if times is None else np.asarray(times), forces)
+    return _metrics_of(params, lay, tau, c)
+
+
+def _under_all(params: Params, lay: Layout, tau, c: rb.Conditions, block: int):
+    """Metrics (c.size,) of ``lay`` under every condition of ``c``, in blocks of
+    ``block`` (one program for any sample size), as numpy."""
+    times = None if lay.knot_times is None else tuple(float(t) for t in lay.knot_times)
+    args = [None if v is None else jnp.asarray(v, jnp.float64) for v in lay]
+    parts = []
+    for part, real in rb.chunks(c, block):
+        m = _metrics_under(params, args[0], args[1], args[2], args[4], part, tau, times=times)
+        parts.append(jax.tree_util.tree_map(lambda a, r=real: np.asarray(a)[:r], m))
+    return jax.tree_util.tree_map(lambda *a: np.concatenate(a), *parts)
 
 
 # ---------------------------------------------------------------- the catalogue
@@ -380,9 +478,9 @@ def round_to_catalogue(lay: Layout, grades, step, space: Space, evaluate):
         count[0] += 1
         j, g, m = evaluate(with_knots(catalogue_layout(grades, left, right, cells, step, space)))
         j, g = float(j), np.asarray(g)
-        if feasible(g, mx.status(m)) and np.isfinite(j):
+        if feasible(g, _worst(m)) and np.isfinite(j):
             return (0, j)
-        return (1, float(np.max(g, initial=0.0)) if int(mx.status(m)) == mx.OK else math.inf)
+        return (1, float(np.max(g, initial=0.0)) if _worst(m) == mx.OK else math.inf)
 
     best = key(left, right, cells)
     gap, top = (None, None) if cells is None else _cell_bounds(space, step)
@@ -486,18 +584,35 @@ class Result:
     rounding_evaluations: int = 0
     base_params: Params | None = None  # the config's, for the figures
     rejected_steps: int = 0  # Adam steps skipped for a non-finite gradient
+    robust: dict | None = None  # with --robust: the measure, the samples, the fresh scores
 
 
 def _candidate(
-    params: Params, lay: Layout, goal: Goal, limits: dict, launch: dict | None = None
+    params: Params,
+    lay: Layout,
+    goal: Goal,
+    limits: dict,
+    launch: dict | None = None,
+    rob: Robust | None = None,
 ) -> Candidate:
     """``lay`` scored in hard contact on the full run, against ``limits`` and, where
-    the layout has knots, the shaped launch's ``launch`` limits."""
+    the layout has knots, the shaped launch's ``launch`` limits. With ``rob`` the
+    objective is the robust one over its search conditions, each limit's value the
+    worst of them and the metrics the nominal run's."""
     p = apply(params, lay)
     m = _metrics(with_contact(p, "hard"), goal.temperature)
-    g = np.asarray(violations(m, tuple(limits), tuple(limits.values())))
+    keys, values = tuple(limits), tuple(limits.values())
+    j, g = goal.value(m), np.asarray(violations(m, keys, values))
     s = mx.summary(m, p)
-    constraint_rows = rows(s, g, limits)
+    status = _worst(m)
+    limited = s
+    if rob is not None:
+        c = rob.conditions
+        mc = _under_all(with_contact(params, "hard"), lay, goal.temperature, c, c.size)
+        j, g = _combined(goal, mc, keys, values, rob)
+        g, status = np.asarray(g), max(status, _worst(mc))
+        limited = s | {k: v for k, v in _worst_values(mc, keys).items()}
+    constraint_rows = rows(limited, g, limits)
     layout = {
         "stiffness_left": [float(v) for v in lay.stiffness_left],
         "stiffness_right": [float(v) for v in lay.stiffness_right],
@@ -510,8 +625,40 @@ def _candidate(
             "launch_forces": [float(v) for v in lay.knot_forces],
             "impulse_Ns": float(p.launch.impulse),
         }
-    ok = feasible(g, mx.status(m)) and all(r["satisfied"] for r in constraint_rows)
-    return Candidate(layout, float(goal.value(m)), s, constraint_rows, ok)
+    ok = feasible(g, status) and all(r["satisfied"] for r in constraint_rows)
+    return Candidate(layout, float(j), s, constraint_rows, ok)
+
+
+def _worst_values(m: mx.Metrics, keys) -> dict:
+    """The worst value over a batch of each limited metric (summary units), by metric."""
+    out = {}
+    for k in keys:
+        name, sense = CONSTRAINTS[k]
+        v = np.asarray(mx.SCALAR_OF[name](m), np.float64)
+        v = v[np.isfinite(v)]
+        out[name] = None if v.size == 0 else float(np.min(v) if sense == "min" else np.max(v))
+    return out
+
+
+def fresh_evaluation(params: Params, lay: Layout, goal: Goal, rob: Robust) -> dict:
+    """``lay`` in hard contact on the full run under every fresh condition (blocks of
+    the search's M): the distribution (mean, p90, max) of J, the sub-vehicle's pitch
+    [deg], the combined load [N] and the vibration load [N]; the measure's value; the
+    share of conditions that separate cleanly."""
+    m = _under_all(
+        with_contact(params, "hard"), lay, goal.temperature, rob.fresh, rob.conditions.size
+    )
+    j, st = np.asarray(goal.value(m)), mx.status(m)
+    value = rb.judged(j[None], st[None], rob.measure)[0][0]
+    return {
+        "objective": rb.distribution(j),
+        "robust_objective": float(value),
+        "pitch_sub_deg": rb.distribution(np.degrees(np.asarray(m.pitch_sub))),
+        "peak_load_N": rb.distribution(np.asarray(m.peak_load)),
+        "vibration_load_N": rb.distribution(np.asarray(mx.SCALAR_OF["vibration_load_N"](m))),
+        "valid_fraction": float(np.mean(st == mx.OK)),
+        "statuses": {mx.STATUS[v]: int(np.sum(st == v)) for v in np.unique(st)},
+    }
 
 
 def _bounds_hit(space: Space, lay: Layout) -> list:
@@ -560,15 +707,28 @@ def _best_uniform(score, uniform_z, stiffness) -> float:
     tried = {}
     for k in np.geomspace(lo, hi, 17):
         j, g, m = score(jnp.asarray(uniform_z(k)))
-        tried[float(k)] = (float(j), feasible(g, mx.status(m)))
+        tried[float(k)] = (float(j), feasible(g, _worst(m)))
     ok = [k for k, (j, f) in tried.items() if f and np.isfinite(j)]
     pick = min(ok, key=lambda k: tried[k][0]) if ok else min(tried, key=lambda k: tried[k][0])
     for k in np.geomspace(pick / 1.33, pick * 1.33, 7):
         k = float(np.clip(k, lo, hi))
         j, g, m = score(jnp.asarray(uniform_z(k)))
-        tried[k] = (float(j), feasible(g, mx.status(m)))
+        tried[k] = (float(j), feasible(g, _worst(m)))
     ok = [k for k, (j, f) in tried.items() if f and np.isfinite(j)]
     return min(ok, key=lambda k: tried[k][0]) if ok else pick
+
+
+def own_layout(params: Params) -> Layout:
+    """The Layout of ``params``' own gaskets (its count's slots)."""
+    n = int(round(float(params.gaskets.count)))
+    g, slots = params.gaskets, params.gaskets.max_count
+    k = np.broadcast_to(np.asarray(g.stiffness), (slots,))[:n]
+    kr = (
+        k
+        if g.stiffness_right is None
+        else np.broadcast_to(np.asarray(g.stiffness_right), (slots,))[:n]
+    )
+    return Layout(k, kr, np.asarray(geo.slot_positions(g))[:n])
 
 
 def run(
@@ -585,6 +745,8 @@ def run(
     resume: Progress | None = None,
     checkpoint=None,
     checkpoint_every: int = 5,
+    rob: Robust | None = None,
+    reference: tuple[Params, Robust | None] | None = None,
 ) -> Result:
     """The graded optimisation of ``params`` (the config's own layout, trim solved, exact
     slots, ``table.count`` gaskets) at weight w; J normalised by that layout in each mode.
@@ -592,7 +754,11 @@ def run(
     ``search_steps``: the rollout length of the search (default: the hard baseline's
     exit plus 5 %); every reported candidate is scored on the full run.
     ``checkpoint(Progress)`` is called every ``checkpoint_every`` steps and on Ctrl-C;
-    ``resume`` continues from one (the same params, table and settings)."""
+    ``resume`` continues from one (the same params, table and settings).
+    ``rob``: the robust design over its conditions (``Robust``), J normalised by the
+    nominal baseline. ``reference``: (Params, its Robust) of another layout that is the
+    baseline and normalises J instead of ``params``' own (a search over counts
+    normalises every count by the config's layout)."""
     table.check_launch("launch" in table.vary)
     n = int(round(float(params.gaskets.count)))
     limits = table.limits
@@ -628,22 +794,31 @@ def run(
         h0, s0 = resume.goals
         search_steps = resume.search_steps
     else:
-        h0 = goal_for(params, weight, vibration_weight, temperature, "hard")
-        s0 = goal_for(params, weight, vibration_weight, temperature, "smooth", tau=h0.temperature)
+        ref = params if reference is None else reference[0]
+        h0 = goal_for(ref, weight, vibration_weight, temperature, "hard")
+        s0 = goal_for(ref, weight, vibration_weight, temperature, "smooth", tau=h0.temperature)
     if search_steps is None and shaped:  # a softer push may exit later than the baseline
         search_steps = params.sim.n_steps
     if search_steps is None:
         exit_t = float(_metrics(full_hard, h0.temperature).exit_time)
+        if rob is not None:  # the slowest exit over the conditions
+            c = rob.conditions
+            exits = _under_all(full_hard, Layout(k0, k0r, x0), h0.temperature, c, c.size)
+            exits = np.asarray(exits.exit_time)
+            exit_t = float(np.max(exits)) if np.all(np.isfinite(exits)) else math.inf
         every = params.sim.save_every
         search_steps = params.sim.n_steps
         if np.isfinite(exit_t):
             blocks = math.ceil(exit_t * 1.05 / float(params.sim.dt) / every)
             search_steps = int(min(blocks * every, params.sim.n_steps))
     short = params.replace(sim=params.sim.replace(n_steps=int(search_steps)))
-    baseline = _candidate(params, Layout(k0, k0r, x0), h0, limits)
+    if reference is None:
+        baseline = _candidate(params, Layout(k0, k0r, x0), h0, limits, rob=rob)
+    else:
+        baseline = _candidate(reference[0], own_layout(reference[0]), h0, limits, rob=reference[1])
     launch = table.launch
 
-    score = make_score(space, with_contact(short, "hard"), h0, limits)
+    score = make_score(space, with_contact(short, "hard"), h0, limits, rob)
 
     # The best uniform stiffness under the same constraints, at the same positions:
     # a log grid, then a finer one around its best feasible point.
@@ -672,9 +847,9 @@ def run(
     else:
         k_uniform = float(np.mean(k0))
     uniform_lay = space.layout(jnp.asarray(uniform_z(k_uniform)))
-    uniform = _candidate(params, uniform_lay, h0, limits, launch)
+    uniform = _candidate(params, uniform_lay, h0, limits, launch, rob)
 
-    step, adam = make_step(space, with_contact(short, "smooth"), s0, limits)
+    step, adam = make_step(space, with_contact(short, "smooth"), s0, limits, rob)
     if resume is None:
         z = jnp.asarray(uniform_z(k_uniform))
         at = Progress(
@@ -699,7 +874,7 @@ def run(
     try:
         for i in range(at.step, steps + 1):
             j_h, g_h, m_h = score(at.z)
-            ok_h = bool(feasible(g_h, mx.status(m_h)) and np.isfinite(float(j_h)))
+            ok_h = bool(feasible(g_h, _worst(m_h)) and np.isfinite(float(j_h)))
             best = at.best + ([(float(j_h), i, np.asarray(at.z))] if ok_h else [])
             row = {"step": i, "hard_objective": float(j_h), "hard_feasible": ok_h}
             if i == steps:
@@ -725,16 +900,16 @@ def run(
                 bar.set_postfix(hard_J=f"{float(j_h):.4g}")
     except KeyboardInterrupt:
         interrupted = True
-        if checkpoint is not None:
-            checkpoint(at)
     finally:
         if bar is not None:
             bar.close()
+    if checkpoint is not None:  # at Ctrl-C, and at the end: a resume only verifies
+        checkpoint(at)
     history, best = at.history, at.best
     # The best few hard-feasible iterates, verified on the full run in order.
     graded = None
     for _, _, zb in sorted(best, key=lambda b: b[0])[:5]:
-        c = _candidate(params, space.layout(jnp.asarray(zb)), h0, limits, launch)
+        c = _candidate(params, space.layout(jnp.asarray(zb)), h0, limits, launch, rob)
         if c.feasible:
             graded, lay = c, space.layout(jnp.asarray(zb))
             break
@@ -744,15 +919,36 @@ def run(
         table.position_step is not None and "positions" in table.vary
     )
     if graded is not None and catalogue:
-        evaluate = make_layout_score(with_contact(short, "hard"), h0, limits, space)
+        evaluate = make_layout_score(with_contact(short, "hard"), h0, limits, space, rob)
         grades_used = grades if "stiffness" in table.vary else None  # fixed k stay as given
         final, evaluations = round_to_catalogue(
             final, grades_used, table.position_step, space, evaluate
         )
-        rounded = _candidate(params, final, h0, limits, launch)
+        rounded = _candidate(params, final, h0, limits, launch, rob)
         if not rounded.feasible:
             final = None
     best_params = None if final is None else apply(params, final)
+    robust_out = None
+    if rob is not None:
+        chosen = {"best_uniform": uniform_lay, "graded": None if graded is None else lay}
+        if rounded is not None:
+            chosen["rounded"] = final
+        robust_out = {
+            "measure": str(rob.measure),
+            "samples": rob.conditions.size,
+            "seed": rob.seed,
+            "contact": "hard",
+            "search_steps": int(search_steps),
+            "evaluation": {
+                "samples": rob.fresh.size,
+                "seed": rob.fresh_seed,
+                "run": "full",
+                **{
+                    name: None if v is None else fresh_evaluation(params, v, h0, rob)
+                    for name, v in chosen.items()
+                },
+            },
+        }
     return Result(
         weight,
         vibration_weight,
@@ -770,11 +966,54 @@ def run(
         evaluations,
         params,
         sum(not r.get("step_taken", True) for r in history),
+        robust_out,
     )
 
 
-def as_dict(r: Result) -> dict:
-    """result.json: every candidate by name, with its constraints and the table's metrics."""
+def chosen(r: Result) -> Candidate | None:
+    """The layout a run returns: the catalogue one where there is a catalogue."""
+    return r.rounded if r.rounded is not None else r.graded
+
+
+def best_of_counts(results: dict) -> Result:
+    """Of graded runs {count: Result}, the one whose returned layout (verified, every
+    limit met) has the least hard J; where none has one, the best uniform's."""
+    ok = [r for r in results.values() if r.best_params is not None]
+    if ok:
+        return min(ok, key=lambda r: chosen(r).objective)
+    return min(results.values(), key=lambda r: r.uniform.objective)
+
+
+def count_rows(results: dict) -> list[dict]:
+    """result.json's ``count_search``: per count, the best uniform's and the returned
+    layout's hard J (None: no layout met every limit) and its folder."""
+    return [
+        {
+            "count": n,
+            "folder": f"count-{n}",
+            "best_uniform": r.uniform.objective if r.uniform.feasible else None,
+            "graded": None if r.best_params is None else chosen(r).objective,
+            "interrupted": r.interrupted,
+        }
+        for n, r in sorted(results.items())
+    ]
+
+
+def count_lines(results: dict, picked: int) -> str:
+    """The console's table of a search over counts."""
+    lines = ["optimize: count   best uniform J   graded J"]
+    for row in count_rows(results):
+        u, g = (
+            "n/a" if row[k] is None else format(row[k], ".5g") for k in ("best_uniform", "graded")
+        )
+        mark = "  <- chosen" if row["count"] == picked else ""
+        lines.append(f"optimize: {row['count']:5d}   {u:>14s}   {g:>8s}{mark}")
+    return "\n".join(lines)
+
+
+def as_dict(r: Result, counts: dict | None = None) -> dict:
+    """result.json: every candidate by name, with its constraints and the table's
+    metrics; with ``counts`` ({count: Result}), the search over counts too."""
 
     def cand(c: Candidate | None):
         if c is None:
@@ -811,8 +1050,9 @@ def as_dict(r: Result) -> dict:
         else r.rounded.objective / r.graded.objective,
         "at_bounds": r.at_bounds,
         "rejected_steps": r.rejected_steps,
+        "robust": r.robust,
         "history": r.history,
-    }
+    } | ({} if counts is None else {"count_search": count_rows(counts)})
 
 
 def report(r: Result) -> str:
@@ -861,12 +1101,32 @@ def report(r: Result) -> str:
                 f"  catalogue J / graded J = {r.rounded.objective / r.graded.objective:.3f}"
                 f" ({r.rounding_evaluations} hard-contact evaluations)"
             )
+    if r.robust is not None:
+        rr, ev = r.robust, r.robust["evaluation"]
+        lines.append(
+            f"  robust: hard-mode J above is the {rr['measure']} of J over {rr['samples']} "
+            "conditions (seed "
+            f"{rr['seed']}), each limit's value their worst; the other rows are nominal"
+        )
+        for name in ("best_uniform", "graded", "rounded"):
+            e = ev.get(name)
+            if e is not None:
+                o = e["objective"]
+                lines.append(
+                    f"  fresh sample of {ev['samples']}, {name.replace('_', ' ')}: "
+                    f"{rr['measure']} {e['robust_objective']:.4g}, mean J {o['mean']:.4g}, "
+                    f"p90 {o['p90']:.4g}, max {o['max']:.4g}, "
+                    f"{100 * e['valid_fraction']:.0f} % separate cleanly"
+                )
     return "\n".join(lines)
 
 
-def write(out, r: Result, *, plots: bool = True) -> None:
-    """result.json, best.toml (the verified layout, runnable), layout.png,
-    envelopes.png and, with a shaped launch, launch.png."""
+def write(
+    out, r: Result, *, plots: bool = True, extra: dict | None = None, counts: dict | None = None
+) -> None:
+    """result.json, best.toml (the verified layout, runnable; ``extra`` tables added, the
+    robust run's [uncertainty]), layout.png, envelopes.png and, with a shaped launch,
+    launch.png."""
     from pathlib import Path
 
     from optimize import store
@@ -874,9 +1134,9 @@ def write(out, r: Result, *, plots: bool = True) -> None:
     from sepjax.files import write_json
 
     out = Path(out)
-    write_json(out / "result.json", as_dict(r))
+    write_json(out / "result.json", as_dict(r, counts))
     if r.best_params is not None:
-        store.write_toml(out / "best.toml", as_run(r.best_params))
+        store.write_toml(out / "best.toml", as_run(r.best_params) | (extra or {}))
     if plots:
         from optimize.plots import envelope_figure, launch_figure, layout_figure
 

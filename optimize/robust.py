@@ -112,11 +112,15 @@ def _applied(base, rows, *, sig, derived, retrim):
     return {s: getattr(q, s) for s in SECTIONS}
 
 
-def _build(cfg, base, sig, rows: dict, factor, block: int | None = None) -> Conditions:
+def _build(
+    cfg, base, sig, rows: dict, factor, block: int | None = None, pad: bool = True
+) -> Conditions:
     """Conditions from drawn or chosen ``rows`` {key: (M,)}, applied in blocks of
     ``block`` rows (one compiled program for samples of any size); the design sets Δl,
-    so the gasket spacing is not derived again."""
-    base = dz.padded(base)  # the sections replace the optimiser's (padded) ones
+    so the gasket spacing is not derived again. ``pad``: on the uniform optimiser's
+    padded slots (else ``base``'s own, as the graded optimiser runs them)."""
+    if pad:
+        base = dz.padded(base)  # the sections replace the optimiser's (padded) ones
     derived = tuple(k for k in cfg.derived_keys if k != "gaskets.spacing")
     m = len(next(iter(rows.values()))) if rows else len(factor)
     if not sig:  # nothing but the gasket tolerance changes: the base as it is
@@ -144,10 +148,18 @@ def _build(cfg, base, sig, rows: dict, factor, block: int | None = None) -> Cond
 
 
 def conditions(
-    cfg, unc: un.Uncertainty, base, samples: int, seed: int, block: int | None = None
+    cfg,
+    unc: un.Uncertainty,
+    base,
+    samples: int,
+    seed: int,
+    block: int | None = None,
+    pad: bool = True,
 ) -> Conditions:
     """The M = ``samples`` conditions of ``unc`` drawn from ``seed``, on ``base``'s Params
-    (applied in blocks of ``block``, default all at once)."""
+    (applied in blocks of ``block``, default all at once; ``pad`` as in ``_build``, and
+    without it the per-gasket factor (M, n) of ``base``'s n slots: the first n columns
+    of the padded draw, so both optimisers see the same scatter on the same gaskets)."""
     sig = []
     for path, relative in un.signature(unc):
         if path.key == "gaskets.stiffness":
@@ -160,7 +172,9 @@ def conditions(
         sig.append((path, relative))
     rows = un.draw(unc, dz.slots(base), samples, seed)
     factor = rows.pop("gaskets.stiffness", None)
-    return _build(cfg, base, tuple(sig), rows, factor, block)
+    if factor is not None and not pad:
+        factor = factor[:, : int(base.gaskets.max_count)]
+    return _build(cfg, base, tuple(sig), rows, factor, block, pad)
 
 
 def given(cfg, base, rows: dict, block: int | None = None) -> Conditions:

@@ -246,3 +246,81 @@ def test_a_metric_the_run_did_not_produce_breaks_its_limit_without_a_nan():
     assert float(g_of(jnp.asarray(jnp.nan))) == 1.0  # no exit: broken by one unit
     assert float(jax.grad(g_of)(jnp.asarray(jnp.nan))) == 0.0  # and no NaN in its gradient
     assert float(jax.grad(g_of)(jnp.asarray(3.0))) == pytest.approx(-1 / 6)
+
+
+@pytest.mark.slow
+def test_a_robust_graded_layout_is_scored_over_conditions_built_one_by_one(tmp_path):
+    """``--layout graded --robust cvar:0.75``: the reported J is the CVaR of the hard J
+    over the M search conditions and each limit's value their worst, checked against
+    each condition built as its own config (trim redone there)."""
+    from optimize import design as dz
+    from sepjax import uncertainty as un
+    from sepjax.case import prepare
+    from sepjax.config import Config
+    from sepjax.integrate import rollout
+
+    unc = '"uuv.speed" = "uniform:0.8:1.6"\n"gaskets.stiffness" = "relative_normal:0:0.1"\n'
+    cfg = tmp_path / "case.toml"
+    cfg.write_text(
+        '[gaskets]\ncount = 3\n[design]\nvary = ["stiffness"]\nmin_clearance_mm = 10.0\n'
+        f"[uncertainty]\nseed = 0\nsamples = 4\n{unc}"
+    )
+    out = tmp_path / "run"
+    more = (
+        "--steps",
+        "2",
+        "--checkpoint-every",
+        "1",
+        "--robust",
+        "cvar:0.75",
+        "--fresh-samples",
+        "4",
+    )
+    assert _graded_main(cfg, out, *more) == 0
+    r = json.loads((out / "result.json").read_text())
+    g, rr = r["graded"], r["robust"]
+    assert g["feasible"] and rr["measure"] == "cvar:0.75" and rr["samples"] == 4
+    assert sum(rr["evaluation"]["graded"]["statuses"].values()) == 4
+    assert "uncertainty" in (out / "best.toml").read_text()
+    goal = graded.load_checkpoint(out).goals[0]  # hard contact, the nominal baseline's refs
+    base = Config.load(cfg, SHORT)  # the user's config: trim redone for each speed
+    draws = un.draw(un.of_config(base), dz.SLOTS, 4, 0)  # the optimiser's draw; 3 slots used
+    kl, kr = (np.asarray(g["layout"][k]) for k in ("stiffness_left", "stiffness_right"))
+    metrics = jax.jit(lambda p, tau: rollout(p, temperature=tau).metrics)
+    j, clearance = [], []
+    for v, f in zip(draws["uuv.speed"], draws["gaskets.stiffness"][:, :3]):
+        p, _ = prepare(
+            base.with_values(
+                uuv={"speed": float(v)},
+                gaskets={"stiffness": list(kl * (1 + f)), "stiffness_right": list(kr * (1 + f))},
+                sim={"contact": "hard"},
+            )
+        )
+        m = metrics(p, goal.temperature)
+        j.append(float(goal.value(m)))
+        clearance.append(1e3 * float(m.min_clearance))
+    assert g["table"]["objective"] == pytest.approx(np.mean(np.sort(j)[-1:]), rel=1e-9)
+    row = next(c for c in g["constraints"] if c["key"] == "min_clearance_mm")
+    assert row["value"] == pytest.approx(min(clearance), rel=1e-9) and row["value"] >= 10.0
+
+
+@pytest.mark.slow
+def test_a_range_of_counts_runs_each_count_and_returns_the_best(tmp_path):
+    """``[design] count = [2, 3]``: a graded run per count in count-N/, every J against the
+    config's own layout (its baseline scores 1 in each), the best count's files on top."""
+    cfg = tmp_path / "case.toml"
+    cfg.write_text('[design]\nvary = ["stiffness"]\ncount = [2, 3]\nmin_clearance_mm = 5.0\n')
+    out = tmp_path / "run"
+    assert _graded_main(cfg, out, "--steps", "2") == 0
+    r = json.loads((out / "result.json").read_text())
+    rows = {row["count"]: row for row in r["count_search"]}
+    assert sorted(rows) == [2, 3]
+    subs = {n: json.loads((out / f"count-{n}" / "result.json").read_text()) for n in rows}
+    for n, sub in subs.items():
+        assert sub["count"] == n and len(sub["graded"]["layout"]["positions"]) == n
+        assert sub["baseline"]["table"]["objective"] == pytest.approx(1.0, rel=1e-12)
+        assert rows[n]["graded"] == sub["graded"]["table"]["objective"]
+    best = min(rows, key=lambda n: rows[n]["graded"])
+    assert r["count"] == best and r["graded"] == subs[best]["graded"]
+    top, own = ((d / "best.toml").read_text() for d in (out, out / f"count-{best}"))
+    assert top == own
