@@ -294,12 +294,11 @@ def lagrangian(j, g, lam):
 
 # Designs of at most this many variables take forward-mode gradients, larger ones
 # reverse mode. benchmarks/gradient_k.py (default case, commands' path; RESULTS.md):
-# one gradient costs 3.1 forward rollouts in forward mode at K = 3, 5.5 at K = 10,
-# 9.0 at K = 20 and 57 at K = 40; 3.1-3.3 in reverse mode at any K. Per gradient they
-# cross at K = 3, but the reverse program compiles in about 115 s against 25-33 s:
-# over a 40-step run from a cold cache forward mode is the faster up to K = 20, from
-# a warm one reverse mode from K = 4. At 7 a cold run saves about 70 s and a warm one
-# loses about 20 s.
+# one gradient costs 2.6 times J alone in forward mode at K = 3, 5.0 at K = 10, 7.0 at
+# K = 20 and 25 at K = 40; 2.4-2.7 in reverse mode at any K. Per gradient they cross
+# at K = 3, but the reverse program compiles in about 103 s against 22-31 s: over a
+# 40-step run from a cold cache forward mode is the faster up to K = 20, from a warm
+# one reverse mode from K = 4. At 7 a cold run saves about 55 s, a warm one loses 25.
 FORWARD_MAX = 7
 
 
