@@ -27,6 +27,7 @@ import dataclasses
 import io
 import json
 import math
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -779,11 +780,13 @@ def _resumes_graded(a) -> bool:
     return path is not None and path.is_file() and store.read_json(path).get("layout") == "graded"
 
 
-def _graded_robust(cfg: Config, base, s: dict):
+def _graded_robust(cfg: Config, base, s: dict, fresh: bool = True):
     """The Robust of ``--layout graded --robust``: the config's [uncertainty] drawn on
     the run's own gasket slots, M search conditions and the fresh ones. ``cfg`` is the
     user's config, not the run's config.toml: that one holds the nominal trim, and each
-    condition derives and trims from what the user left to derive."""
+    condition derives and trims from what the user left to derive. ``fresh`` False:
+    the search conditions stand in for the fresh ones (a baseline that is not
+    scored again)."""
     from optimize import graded
 
     unc = un.of_config(cfg)
@@ -792,15 +795,19 @@ def _graded_robust(cfg: Config, base, s: dict):
             "--robust: the config has no [uncertainty] table naming a key "
             '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)'
         )
+    launch = [k for k in unc.keys if k.startswith("launch.")]
+    if s.get("launch") == "shaped" and launch:
+        raise ConfigError(
+            f"uncertainty.{launch[0]}: --launch shaped designs the thrust history, which "
+            "replaces the config's launch in every condition; drop the key"
+        )
     m = s["samples"] or unc.samples
     fresh_seed = unc.seed + robust.FRESH_SEED_OFFSET
-    return graded.Robust(
-        robust.parse_measure(s["robust"]),
-        robust.conditions(cfg, unc, base, m, unc.seed, pad=False),
-        robust.conditions(cfg, unc, base, s["fresh_samples"], fresh_seed, block=m, pad=False),
-        unc.seed,
-        fresh_seed,
-    )
+    c = robust.conditions(cfg, unc, base, m, unc.seed, pad=False)
+    f = c
+    if fresh:
+        f = robust.conditions(cfg, unc, base, s["fresh_samples"], fresh_seed, block=m, pad=False)
+    return graded.Robust(robust.parse_measure(s["robust"]), c, f, unc.seed, fresh_seed)
 
 
 def _graded(a) -> int:
@@ -875,22 +882,40 @@ def _graded(a) -> int:
         results = {r.count: r}
     else:  # each count a graded run of its own, from the user's config at that count
         ref, _ = prepare(source)  # the config's own layout: every count's baseline
-        reference = (ref, _graded_robust(source, ref, s) if robust_run else None)
-        results = {}
-        for n in counts:
-            sub = out / f"count-{n}"
-            sub.mkdir(exist_ok=True)
-            resume = graded.load_checkpoint(sub) if (sub / "checkpoint.npz").is_file() else None
-            base_n, _ = prepare(source.with_values(gaskets={"count": n}))
-            rob_n = _graded_robust(source, base_n, s) if robust_run else None
-            print(f"optimize: count {n} of {counts[0]}..{counts[-1]}", file=sys.stderr)
-            table_n = dataclasses.replace(table, count=n)
-            results[n] = _graded_count(a, s, base_n, table_n, sub, resume, rob_n, extra, reference)
-            if results[n].interrupted:
-                break
+        reference = (ref, _graded_robust(source, ref, s, fresh=False) if robust_run else None)
+        bases = {n: prepare(source.with_values(gaskets={"count": n}))[0] for n in counts}
+        results, stopped = {}, False
+        try:
+            for n in counts:
+                sub = out / f"count-{n}"
+                if a.resume is None and sub.exists():  # --force: an older run's count
+                    shutil.rmtree(sub)
+                sub.mkdir(exist_ok=True)
+                resume = None
+                if a.resume is not None and (sub / "checkpoint.npz").is_file():
+                    resume = graded.load_checkpoint(sub)
+                rob_n = _graded_robust(source, bases[n], s) if robust_run else None
+                print(f"optimize: count {n} of {counts[0]}..{counts[-1]}", file=sys.stderr)
+                table_n = dataclasses.replace(table, count=n)
+                results[n] = _graded_count(
+                    a, s, bases[n], table_n, sub, resume, rob_n, extra, reference
+                )
+                if results[n].interrupted:
+                    break
+        except KeyboardInterrupt:  # between two counts' Adam loops: the finished ones stand
+            stopped = True
+        if not results:
+            print(
+                "optimize: interrupted before a count finished; continue with "
+                f"python -m optimize --resume {out}",
+                file=sys.stderr,
+            )
+            return 130
         r = graded.best_of_counts(results)
         graded.write(out, r, plots=not a.no_plots, extra=extra, counts=results)
         print(graded.count_lines(results, r.count), file=sys.stderr)
+        if stopped:
+            r = dataclasses.replace(r, interrupted=True)
     print(graded.report(r))
     for line in r.at_bounds:
         print(f"optimize: warning: {line}", file=sys.stderr)
@@ -905,7 +930,7 @@ def _graded(a) -> int:
         f"{time.perf_counter() - t0:.1f} s; wrote {out}/",
         file=sys.stderr,
     )
-    if any(x.interrupted for x in results.values()):
+    if r.interrupted or any(x.interrupted for x in results.values()):
         print(
             f"optimize: interrupted; kept the best layout so far; continue with "
             f"python -m optimize --resume {out}",

@@ -634,8 +634,8 @@ def _worst_values(m: mx.Metrics, keys) -> dict:
     for k in keys:
         name, sense = CONSTRAINTS[k]
         v = np.asarray(mx.SCALAR_OF[name](m), np.float64)
-        v = v[np.isfinite(v)]
-        out[name] = None if v.size == 0 else float(np.min(v) if sense == "min" else np.max(v))
+        ok = bool(np.all(np.isfinite(v)))  # a condition without it breaks the limit
+        out[name] = float(np.min(v) if sense == "min" else np.max(v)) if ok else None
     return out
 
 
@@ -870,6 +870,7 @@ def run(
 
         bar = tqdm(total=steps, initial=at.step, unit="step", desc="graded", leave=False)
     interrupted = False
+    last = None
     try:
         for i in range(at.step, steps + 1):
             j_h, g_h, m_h = score(at.z)
@@ -877,6 +878,7 @@ def run(
             best = at.best + ([(float(j_h), i, np.asarray(at.z))] if ok_h else [])
             row = {"step": i, "hard_objective": float(j_h), "hard_feasible": ok_h}
             if i == steps:
+                last = at  # what a resume starts from: it scores step i again, or steps on
                 at = dataclasses.replace(
                     at,
                     step=i + 1,
@@ -903,7 +905,7 @@ def run(
         if bar is not None:
             bar.close()
     if checkpoint is not None:  # at Ctrl-C, and at the end: a resume only verifies
-        checkpoint(at)
+        checkpoint(at if interrupted or last is None else last)
     history, best = at.history, at.best
     # The best few hard-feasible iterates, verified on the full run in order.
     graded = None
@@ -928,7 +930,14 @@ def run(
             final = None
     best_params = None if final is None else apply(params, final)
     robust_out = None
-    if rob is not None:
+    if rob is not None and interrupted:  # Ctrl-C: the fresh sample waits for the resume
+        robust_out = {
+            "measure": str(rob.measure),
+            "samples": rob.conditions.size,
+            "seed": rob.seed,
+            "evaluation": None,
+        }
+    elif rob is not None:
         chosen = {"best_uniform": uniform_lay, "graded": None if graded is None else lay}
         if rounded is not None:
             chosen["rounded"] = final
@@ -976,11 +985,16 @@ def chosen(r: Result) -> Candidate | None:
 
 def best_of_counts(results: dict) -> Result:
     """Of graded runs {count: Result}, the one whose returned layout (verified, every
-    limit met) has the least hard J; where none has one, the best uniform's."""
+    limit met) has the least hard J; where none has one, a graded layout whose
+    catalogue rounding failed, else the least feasible uniform, else the least J."""
     ok = [r for r in results.values() if r.best_params is not None]
     if ok:
         return min(ok, key=lambda r: chosen(r).objective)
-    return min(results.values(), key=lambda r: r.uniform.objective)
+    for pick in (lambda r: r.graded is not None, lambda r: r.uniform.feasible, lambda r: True):
+        left = [r for r in results.values() if pick(r)]
+        if left:
+            return min(left, key=lambda r: r.uniform.objective)
+    raise ValueError("no count was run")
 
 
 def count_rows(results: dict) -> list[dict]:
@@ -1107,7 +1121,7 @@ def report(r: Result) -> str:
             "conditions (seed "
             f"{rr['seed']}), each limit's value their worst; the other rows are nominal"
         )
-        for name in ("best_uniform", "graded", "rounded"):
+        for name in ("best_uniform", "graded", "rounded") if ev is not None else ():
             e = ev.get(name)
             if e is not None:
                 o = e["objective"]

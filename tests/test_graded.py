@@ -324,3 +324,33 @@ def test_a_range_of_counts_runs_each_count_and_returns_the_best(tmp_path):
     assert r["count"] == best and r["graded"] == subs[best]["graded"]
     top, own = ((d / "best.toml").read_text() for d in (out, out / f"count-{best}"))
     assert top == own
+    # each count checkpointed at its end: a resume scores the same last step again
+    from optimize import cli
+
+    assert cli.main(["--resume", str(out), "--no-plots"]) == 0
+    again = json.loads((out / "result.json").read_text())
+    assert again["count"] == best
+    assert again["graded"]["table"]["objective"] == pytest.approx(
+        r["graded"]["table"]["objective"], rel=1e-12
+    )
+    assert [h["step"] for h in again["history"]] == [h["step"] for h in r["history"]]
+
+
+def test_the_best_of_counts_prefers_a_verified_layout_then_a_feasible_uniform():
+    from types import SimpleNamespace as NS
+
+    def result(graded_j, uniform_j, uniform_ok, verified):
+        g = None if graded_j is None else NS(objective=graded_j)
+        return NS(
+            graded=g,
+            rounded=None,
+            best_params=object() if verified else None,
+            uniform=NS(objective=uniform_j, feasible=uniform_ok),
+        )
+
+    a, b = result(0.5, 0.6, True, True), result(0.4, 0.3, True, True)
+    assert graded.best_of_counts({2: a, 3: b}) is b  # the least verified J
+    c, d = result(None, 0.2, False, False), result(None, 0.9, True, False)
+    assert graded.best_of_counts({2: c, 3: d}) is d  # no layout: the feasible uniform
+    e = result(0.7, 0.95, True, False)  # graded, but its catalogue rounding failed
+    assert graded.best_of_counts({2: c, 3: d, 4: e}) is e
