@@ -31,18 +31,14 @@ import numpy as np
 
 jax.config.update("jax_enable_x64", True)
 
+from gradient import timed  # noqa: E402  (benchmarks/gradient.py, beside this script)
+
 from optimize import graded  # noqa: E402
 from sepjax import geometry, xla_cpu  # noqa: E402
 from sepjax.case import prepare  # noqa: E402
 from sepjax.config import Config  # noqa: E402
 from sepjax.integrate import rollout  # noqa: E402
 from sepjax.params import with_contact  # noqa: E402
-
-
-def timed(fn, *args) -> float:
-    t = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    return time.perf_counter() - t
 
 
 def objective(k: int):

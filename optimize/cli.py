@@ -620,12 +620,7 @@ def _robust(a, write: bool = True) -> int:
     """The nominal optimum, then its robust refinement, both scored on a fresh sample."""
     measure = robust.parse_measure(a.robust)
     cfg = Config.load(a.config, a.overrides)
-    unc = un.of_config(cfg)
-    if unc is None or not unc.distributions:
-        raise ConfigError(
-            "--robust: the config has no [uncertainty] table naming a key "
-            '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)'
-        )
+    unc = _uncertainty(cfg)
     if cfg.values.get("design"):
         raise ConfigError(
             "--robust: does not honour a [design] table yet; run without "
@@ -780,6 +775,17 @@ def _resumes_graded(a) -> bool:
     return path is not None and path.is_file() and store.read_json(path).get("layout") == "graded"
 
 
+def _uncertainty(cfg: Config) -> un.Uncertainty:
+    """The config's [uncertainty] table for --robust; one line where it names no key."""
+    unc = un.of_config(cfg)
+    if unc is None or not unc.distributions:
+        raise ConfigError(
+            "--robust: the config has no [uncertainty] table naming a key "
+            '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)'
+        )
+    return unc
+
+
 def _graded_robust(cfg: Config, base, s: dict, fresh: bool = True):
     """The Robust of ``--layout graded --robust``: the config's [uncertainty] drawn on
     the run's own gasket slots, M search conditions and the fresh ones. ``cfg`` is the
@@ -789,12 +795,7 @@ def _graded_robust(cfg: Config, base, s: dict, fresh: bool = True):
     scored again)."""
     from optimize import graded
 
-    unc = un.of_config(cfg)
-    if unc is None or not unc.distributions:
-        raise ConfigError(
-            "--robust: the config has no [uncertainty] table naming a key "
-            '(e.g. "uuv.speed" = "uniform:0.5:2.0"; MODEL.md §13)'
-        )
+    unc = _uncertainty(cfg)
     launch = [k for k in unc.keys if k.startswith("launch.")]
     if s.get("launch") == "shaped" and launch:
         raise ConfigError(

@@ -610,7 +610,7 @@ def _candidate(
         mc = _under_all(with_contact(params, "hard"), lay, goal.temperature, c, c.size)
         j, g = _combined(goal, mc, keys, values, rob)
         g, status = np.asarray(g), max(status, _worst(mc))
-        limited = s | {k: v for k, v in _worst_values(mc, keys).items()}
+        limited = s | _worst_values(mc, keys)
     constraint_rows = rows(limited, g, limits)
     layout = {
         "stiffness_left": [float(v) for v in lay.stiffness_left],
@@ -649,15 +649,7 @@ def fresh_evaluation(params: Params, lay: Layout, goal: Goal, rob: Robust) -> di
     )
     j, st = np.asarray(goal.value(m)), mx.status(m)
     value = rb.judged(j[None], st[None], rob.measure)[0][0]
-    return {
-        "objective": rb.distribution(j),
-        "robust_objective": float(value),
-        "pitch_sub_deg": rb.distribution(np.degrees(np.asarray(m.pitch_sub))),
-        "peak_load_N": rb.distribution(np.asarray(m.peak_load)),
-        "vibration_load_N": rb.distribution(np.asarray(mx.SCALAR_OF["vibration_load_N"](m))),
-        "valid_fraction": float(np.mean(st == mx.OK)),
-        "statuses": {mx.STATUS[v]: int(np.sum(st == v)) for v in np.unique(st)},
-    }
+    return rb.sample_row(j, st, m, value)
 
 
 def _bounds_hit(space: Space, lay: Layout) -> list:
@@ -761,15 +753,12 @@ def run(
     table.check_launch("launch" in table.vary)
     n = int(round(float(params.gaskets.count)))
     limits = table.limits
-    x0 = np.asarray(geo.slot_positions(params.gaskets))[:n]
+    k0, k0r, x0 = own_layout(params)[:3]
     grades = table.stiffness_grades
     stiffness = table.stiffness or (
         (grades[0], grades[-1]) if grades is not None and len(grades) > 1 else STIFFNESS
     )
     min_gap = MIN_GAP if table.min_gap_m is None else table.min_gap_m
-    k0 = np.broadcast_to(np.asarray(params.gaskets.stiffness), (params.gaskets.max_count,))[:n]
-    k0r = params.gaskets.stiffness_right
-    k0r = k0 if k0r is None else np.broadcast_to(np.asarray(k0r), (params.gaskets.max_count,))[:n]
     shaped = "launch" in table.vary
     space = Space(
         n,
@@ -930,21 +919,15 @@ def run(
             final = None
     best_params = None if final is None else apply(params, final)
     robust_out = None
+    if rob is not None:
+        robust_out = {"measure": str(rob.measure), "samples": rob.conditions.size, "seed": rob.seed}
     if rob is not None and interrupted:  # Ctrl-C: the fresh sample waits for the resume
-        robust_out = {
-            "measure": str(rob.measure),
-            "samples": rob.conditions.size,
-            "seed": rob.seed,
-            "evaluation": None,
-        }
+        robust_out["evaluation"] = None
     elif rob is not None:
         chosen = {"best_uniform": uniform_lay, "graded": None if graded is None else lay}
         if rounded is not None:
             chosen["rounded"] = final
-        robust_out = {
-            "measure": str(rob.measure),
-            "samples": rob.conditions.size,
-            "seed": rob.seed,
+        robust_out |= {
             "contact": "hard",
             "search_steps": int(search_steps),
             "evaluation": {

@@ -374,19 +374,28 @@ def evaluate(setup: loop.Setup, pair, c: Conditions, measure: Measure, size: int
     t = full_run_block(setup, np.asarray(pair, np.float64), c, size)
     st = mx.status(t.metrics)
     values, _ = judged(t.objective, st, measure)
-    out = []
-    for i in range(2):
-        out.append(
-            {
-                "objective": distribution(np.asarray(t.objective)[i]),
-                "robust_objective": float(values[i]),
-                "pitch_sub_deg": distribution(np.degrees(np.asarray(t.metrics.pitch_sub)[i])),
-                "peak_load_N": distribution(np.asarray(t.metrics.peak_load)[i]),
-                "vibration_load_N": distribution(
-                    np.asarray(mx.SCALAR_OF["vibration_load_N"](t.metrics))[i]
-                ),
-                "valid_fraction": float(np.mean(st[i] == mx.OK)),
-                "statuses": {mx.STATUS[s]: int(np.sum(st[i] == s)) for s in np.unique(st[i])},
-            }
+    return [
+        sample_row(
+            np.asarray(t.objective)[i],
+            st[i],
+            jax.tree_util.tree_map(lambda a, i=i: np.asarray(a)[i], t.metrics),
+            values[i],
         )
-    return out
+        for i in range(2)
+    ]
+
+
+def sample_row(j, status, m, value) -> dict:
+    """One design over a sample of conditions: J (M,), statuses (M,), Metrics (M,) and
+    the measure's value → the distribution (mean, p90, max) of J, the sub-vehicle's
+    pitch [deg], the peak load [N] and the vibration load [N], the value, the share of
+    conditions that separate cleanly and the count of each status."""
+    return {
+        "objective": distribution(j),
+        "robust_objective": float(value),
+        "pitch_sub_deg": distribution(np.degrees(np.asarray(m.pitch_sub))),
+        "peak_load_N": distribution(np.asarray(m.peak_load)),
+        "vibration_load_N": distribution(np.asarray(mx.SCALAR_OF["vibration_load_N"](m))),
+        "valid_fraction": float(np.mean(status == mx.OK)),
+        "statuses": {mx.STATUS[s]: int(np.sum(status == s)) for s in np.unique(status)},
+    }

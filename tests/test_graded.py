@@ -299,9 +299,9 @@ def test_a_robust_graded_layout_is_scored_over_conditions_built_one_by_one(tmp_p
         m = metrics(p, goal.temperature)
         j.append(float(goal.value(m)))
         clearance.append(1e3 * float(m.min_clearance))
-    assert g["table"]["objective"] == pytest.approx(np.mean(np.sort(j)[-1:]), rel=1e-9)
+    assert g["table"]["objective"] == pytest.approx(np.mean(np.sort(j)[-1:]), rel=1e-12)
     row = next(c for c in g["constraints"] if c["key"] == "min_clearance_mm")
-    assert row["value"] == pytest.approx(min(clearance), rel=1e-9) and row["value"] >= 10.0
+    assert row["value"] == pytest.approx(min(clearance), rel=1e-12) and row["value"] >= 10.0
 
 
 @pytest.mark.slow
