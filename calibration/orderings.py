@@ -24,7 +24,7 @@ jax.config.update("jax_enable_x64", True)
 
 from scipy.stats import qmc  # noqa: E402
 
-from sepjax import calibrate as cal  # noqa: E402
+from sepjax.commands import calibrate as cal  # noqa: E402
 from sepjax.config import Config  # noqa: E402
 
 HERE = Path(__file__).resolve().parent

@@ -32,7 +32,7 @@ SHORT = ["sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4"] if SMALL else 
 # %%
 import tempfile
 from pathlib import Path
-from sepjax import reproduce
+from sepjax.commands import reproduce
 from sepjax.config import Config
 
 out = Path(tempfile.mkdtemp()) / 'paper'

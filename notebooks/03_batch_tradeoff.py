@@ -30,7 +30,8 @@ SMALL = os.environ.get("SEPJAX_NOTEBOOK_SMALL") == "1"
 SHORT = ["sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4"] if SMALL else []
 
 # %%
-from sepjax import batch, sweep
+from sepjax import batch
+from sepjax.commands import sweep
 from sepjax import metrics as mx
 from sepjax.config import Config
 

@@ -37,7 +37,7 @@ SMALL = os.environ.get("SEPJAX_NOTEBOOK_SMALL") == "1"
 SHORT = ["sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4"] if SMALL else []
 
 # %%
-from sepjax import sensitivity
+from sepjax.commands import sensitivity
 from sepjax.config import Config
 
 cfg = Config.load(None, SHORT)

@@ -44,7 +44,7 @@ from sepjax import batch, distributed
 from sepjax import metrics as mx
 from sepjax import uncertainty as un
 from sepjax.case import prepare
-from sepjax.cli import (
+from sepjax.commands.common import (
     EXIT_FAILED,
     EXIT_USAGE,
     FORCE_HELP,
@@ -57,8 +57,8 @@ from sepjax.cli import (
     setup_process,
 )
 from sepjax.config import Config, ConfigError, as_run
-from sepjax.files import write_json, write_text
 from sepjax.keys import must
+from sepjax.output.files import write_json, write_text
 from sepjax.params import derive, exact_slots, with_slots
 
 PAPER_STIFFNESS = (2.5e5, 5e5, 1e6)  # §4.2, n = 20

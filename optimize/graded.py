@@ -44,9 +44,9 @@ from optimize.constraints import (
 )
 from sepjax import geometry as geo
 from sepjax import metrics as mx
-from sepjax.files import atomic_write
 from sepjax.integrate import rollout
 from sepjax.keys import check
+from sepjax.output.files import atomic_write
 from sepjax.params import Params, impulse_of, with_contact
 
 # The uniform optimiser's stiffness bounds [N/m] and its least spacing [m] (design.Bounds),
@@ -1127,7 +1127,7 @@ def write(
 
     from optimize import store
     from sepjax.config import as_run
-    from sepjax.files import write_json
+    from sepjax.output.files import write_json
 
     out = Path(out)
     write_json(out / "result.json", as_dict(r, counts))

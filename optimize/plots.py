@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sepjax.files import save_figure
+from sepjax.output.files import save_figure
 
 
 def _plt():

@@ -20,7 +20,7 @@ import numpy as np
 import tomli_w
 
 from optimize.loop import HISTORY_COLUMNS, State
-from sepjax.files import atomic_write, write_text
+from sepjax.output.files import atomic_write, write_text
 
 
 def read_json(path: Path):

@@ -15,7 +15,7 @@ except _metadata.PackageNotFoundError:  # pragma: no cover
     __version__ = "0+unknown"
 
 # The public API: a config, its Params, one run, a batch, and their result types.
-# (The commands live in sepjax.cli and python -m optimize.)
+# (The commands live in sepjax.commands.cli and python -m optimize.)
 from sepjax.batch import BatchResult, evaluate, stack  # noqa: E402
 from sepjax.case import load, prepare  # noqa: E402
 from sepjax.config import Config, ConfigError  # noqa: E402

@@ -2,6 +2,6 @@
 
 import sys
 
-from sepjax.cli import main
+from sepjax.commands.cli import main
 
 sys.exit(main())

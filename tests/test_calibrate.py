@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 from conftest import SHORT, make_params
 
-from sepjax import calibrate as cal
-from sepjax import cli, trim
+from sepjax import trim
 from sepjax.case import prepare
+from sepjax.commands import calibrate as cal
+from sepjax.commands import cli
+from sepjax.commands.reproduce import regions
 from sepjax.config import Config, ConfigError
 from sepjax.integrate import simulate
 from sepjax.metrics import summary
-from sepjax.reproduce import regions
 
 TRUE = {"sub.nose_lift_slope": 3.0, "uuv.cmq": -0.5}
 
@@ -103,7 +104,7 @@ def test_the_hard_finish_recovers_hard_mode_truth_a_smooth_fit_misses(tmp_path):
     """Hard-mode targets at a known gasket layout (first height and preload: Table 3's
     levers, no trim coupling): the smooth refinement stops at the smooth optimum,
     biased against hard data; the hard finish ends within 1 % of the truth."""
-    from sepjax.reproduce import REGIONS
+    from sepjax.commands.reproduce import REGIONS
 
     p = make_params(*SHORT, 'sim.contact="hard"', *(f"{k}={v}" for k, v in FIRST_PRELOAD.items()))
     s = summary(simulate(p).metrics, p)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import SHORT as _SHORT
 
-from sepjax import cli
+from sepjax.commands import cli, common
 
 # The shortened case of the other tests, so the CLI runs share their compiled programs.
 SHORT = [a for s in _SHORT for a in ("--set", s)]
@@ -75,8 +75,8 @@ def test_simulate_writes_every_output(tmp_path, capsys):
 
 def _check_run_figures(out):
     """motion.png and compression.png by content, redrawn from the run's own files."""
-    from sepjax import plots
     from sepjax.case import load
+    from sepjax.output import plots
 
     arrays = dict(np.load(out / "trajectory.npz"))
     params, _ = load(out / "config.toml")
@@ -115,7 +115,9 @@ def test_bad_config_exits_2_with_one_line(tmp_path):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[gaskets]\nstiffnes = 1e5\n")
     r = subprocess.run(
-        [sys.executable, "-m", "sepjax.cli", "trim", str(cfg)], capture_output=True, text=True
+        [sys.executable, "-m", "sepjax.commands.cli", "trim", str(cfg)],
+        capture_output=True,
+        text=True,
     )
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
@@ -129,7 +131,7 @@ def test_out_refuses_a_non_empty_folder(tmp_path, capsys):
 
 
 def test_force_removes_the_stale_files_of_an_earlier_run_and_nothing_else(tmp_path, capsys):
-    from sepjax.files import write_text
+    from sepjax.output.files import write_text
 
     out = tmp_path / "run"
     out.mkdir()
@@ -153,7 +155,7 @@ def test_a_rollout_that_blows_up_exits_3_with_one_line(tmp_path):
     args = ["--set", "sub.crossflow_cd=1e12", "--set", "sim.duration=0.6"]
     out = tmp_path / "run"
     r = subprocess.run(
-        [sys.executable, "-m", "sepjax.cli", "simulate", "--out", str(out), *args],
+        [sys.executable, "-m", "sepjax.commands.cli", "simulate", "--out", str(out), *args],
         capture_output=True,
         text=True,
     )
@@ -201,7 +203,7 @@ def test_a_wall_strike_is_a_failed_separation_exit_4_and_flagged_invalid(tmp_pat
         "gaskets.max_count=20",
         "--no-plots",
     ]
-    assert cli.main(["simulate", "--out", str(out), *SHORT, *args]) == cli.EXIT_FAILED == 4
+    assert cli.main(["simulate", "--out", str(out), *SHORT, *args]) == common.EXIT_FAILED == 4
     s = json.loads((out / "summary.json").read_text())
     assert s["valid"] is False and s["status"] == "strike"
     wall = [x for x in s["strikes"] if x["kind"] == "wall"]
@@ -283,22 +285,22 @@ def test_the_compilation_cache_folder_follows_the_environment(monkeypatch, tmp_p
     for var in ("SEPJAX_CACHE_DIR", "JAX_COMPILATION_CACHE_DIR", "XDG_CACHE_HOME"):
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setenv("HOME", str(tmp_path))
-    assert cli.cache_dir() == tmp_path / ".cache" / "sepjax" / "xla"
+    assert common.cache_dir() == tmp_path / ".cache" / "sepjax" / "xla"
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert cli.cache_dir() == tmp_path / "xdg" / "sepjax" / "xla"
+    assert common.cache_dir() == tmp_path / "xdg" / "sepjax" / "xla"
     monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "jax"))
-    assert cli.cache_dir() == tmp_path / "jax"
+    assert common.cache_dir() == tmp_path / "jax"
     monkeypatch.setenv("SEPJAX_CACHE_DIR", str(tmp_path / "mine"))
-    assert cli.cache_dir() == tmp_path / "mine"
+    assert common.cache_dir() == tmp_path / "mine"
     for off in ("", "off", "OFF", "0", "none"):
         monkeypatch.setenv("SEPJAX_CACHE_DIR", off)
-        assert cli.cache_dir() is None
+        assert common.cache_dir() is None
 
 
 # Runs `sepjax trim --json` and prints the persistent cache's hits and misses.
 _COUNT_CACHE = """
 import collections, sys, jax
-from sepjax import cli
+from sepjax.commands import cli, common
 seen = collections.Counter()
 jax.monitoring.register_event_listener(lambda event, **kw: seen.update([event]))
 cli.main(["trim", "--json"])

@@ -13,7 +13,8 @@ import time
 import pytest
 from conftest import PARETO, SHORT
 
-from sepjax import cli, distributed
+from sepjax import distributed
+from sepjax.commands import cli, common
 
 pytestmark = pytest.mark.xdist_group("distributed")
 
@@ -106,7 +107,7 @@ def test_a_killed_process_fails_the_other_fast_and_resume_completes(tmp_path, si
     _, err = p0.communicate(timeout=60)
     assert time.monotonic() - killed < 60
     p1.communicate(timeout=10)
-    assert p0.returncode == cli.EXIT_LOST, err[-2000:]
+    assert p0.returncode == common.EXIT_LOST, err[-2000:]
     assert "sepjax: error: lost the process group" in err and "--resume" in err
     kept = rows(out / "sweep.csv")
     assert 0 < len(kept) < len(single)  # interrupted mid-sweep, finished rows kept
@@ -152,7 +153,7 @@ def test_bad_process_flags_get_one_line(group, words):
 def test_the_command_needs_a_shared_out_folder(capsys):
     assert (
         cli.main([*SWEEP, "--coordinator", "h:5000", "--num-processes", "2", "--process-id", "0"])
-        == cli.EXIT_USAGE
+        == common.EXIT_USAGE
     )
     assert "--out: required across processes" in capsys.readouterr().err
 

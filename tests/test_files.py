@@ -2,7 +2,7 @@
 
 import pytest
 
-from sepjax.files import MANIFEST, atomic_write, clear_written, write_text
+from sepjax.output.files import MANIFEST, atomic_write, clear_written, write_text
 
 
 def test_a_write_that_fails_midway_leaves_the_previous_file_intact(tmp_path):

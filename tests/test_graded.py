@@ -116,7 +116,7 @@ def graded_run(tmp_path_factory):
 @pytest.mark.slow
 @pytest.mark.xdist_group("graded")
 def test_a_graded_run_returns_a_hard_feasible_design_that_simulate_reproduces(graded_run, tmp_path):
-    from sepjax import cli
+    from sepjax.commands import cli
 
     code, out = graded_run
     assert code == 0

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from conftest import SHORT, make_params
 
-from sepjax import cli, hydro
+from sepjax import hydro
+from sepjax.commands import cli
 from sepjax.integrate import simulate
 
 DATA = Path(__file__).resolve().parent.parent / "data"

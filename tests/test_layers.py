@@ -5,28 +5,37 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("sepjax", "optimize")
-# The physics and numerics; they must not import the application layer.
-PHYSICS = {
-    "sepjax.keys",
-    "sepjax._pytree",
-    "sepjax.geometry",
-    "sepjax.params",
-    "sepjax.hydro",
-    "sepjax.kinematics",
-    "sepjax.added_mass",
-    "sepjax.forces",
-    "sepjax.dynamics",
-    "sepjax.metrics",
-    "sepjax.integrate",
-    "sepjax.trim",
-    "sepjax.batch",
+
+# The layers, by prefix: the physics core is sepjax/ itself; the outputs are
+# sepjax/output/ (and optimize's figures); optimize's design search sits above
+# them; the commands (sepjax/commands/, optimize.cli) sit on top.
+CORE, OUTPUT, DESIGN, COMMAND = "core", "output", "design", "command"
+MAY_IMPORT = {
+    CORE: {CORE},
+    OUTPUT: {CORE, OUTPUT},
+    DESIGN: {CORE, OUTPUT, DESIGN},
+    COMMAND: {CORE, OUTPUT, DESIGN, COMMAND},
 }
 
 
+def layer(module: str) -> str:
+    if module.startswith("sepjax.commands") or module.endswith(".__main__"):
+        return COMMAND
+    if module == "optimize.cli":
+        return COMMAND
+    if module.startswith("sepjax.output") or module == "optimize.plots":
+        return OUTPUT
+    if module.startswith("optimize"):
+        return DESIGN
+    return CORE
+
+
 def modules():
+    """(dotted name, syntax tree) of every module of the two packages, subpackages included."""
     for pkg in PACKAGES:
-        for path in sorted((ROOT / pkg).glob("*.py")):
-            name = pkg if path.stem == "__init__" else f"{pkg}.{path.stem}"
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
             yield name, ast.parse(path.read_text())
 
 
@@ -107,10 +116,29 @@ def test_the_import_graph_has_no_circles():
     assert not cycles
 
 
-def test_the_physics_never_imports_the_application():
+def test_every_module_imports_only_its_own_layer_or_those_below():
     edges, _ = graph()
-    bad = {m: sorted(e for e in edges[m] if e not in PHYSICS) for m in PHYSICS if m in edges}
+    bad = {m: sorted(e for e in edges[m] if layer(e) not in MAY_IMPORT[layer(m)]) for m in edges}
     assert not {m: e for m, e in bad.items() if e}
+
+
+def test_sepjax_never_imports_optimize():
+    edges, _ = graph()
+    assert not {
+        m: sorted(e for e in edges[m] if e.startswith("optimize"))
+        for m in edges
+        if m.startswith("sepjax") and any(e.startswith("optimize") for e in edges[m])
+    }
+
+
+def test_the_rule_sees_every_module_of_every_layer():
+    """A module in a new folder is not missed: each layer has the modules the tree shows."""
+    mods, _ = graph()
+    files = {p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+    assert len(mods) == len(files)
+    assert layer("sepjax.forces") == CORE and layer("sepjax.commands.sweep") == COMMAND
+    assert layer("sepjax.output.plots") == OUTPUT and layer("optimize.graded") == DESIGN
+    assert {layer(m) for m in mods} == {CORE, OUTPUT, DESIGN, COMMAND}
 
 
 NAMEDTUPLE_API = ("._replace", "._fields", "._asdict", "._make")

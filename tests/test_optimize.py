@@ -17,9 +17,9 @@ from conftest import SHORT
 from optimize import cli, loop
 from optimize import design as dz
 from optimize import objective as ob
-from sepjax import cli as sepjax_cli
 from sepjax import metrics as mx
 from sepjax.case import prepare
+from sepjax.commands import cli as sepjax_cli
 from sepjax.config import Config
 
 SETS = [a for s in SHORT for a in ("--set", s)]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from conftest import make_params
 
-from sepjax import plots as pl
+from sepjax.output import plots as pl
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +78,7 @@ def test_the_papers_tube_motion_figures_draw_the_walls(arrays, tmp_path):
     from types import SimpleNamespace
 
     from sepjax import kinematics as kin
-    from sepjax import paper_plots
+    from sepjax.output import paper_plots
 
     p = make_params("gaskets.count=4")
     y = np.zeros((len(arrays["t"]), kin.N_STATE))

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from conftest import SHORT
 
-from sepjax import cli, reproduce
 from sepjax.case import prepare
+from sepjax.commands import cli, reproduce
 from sepjax.config import Config
 
 SETS = [a for s in SHORT for a in ("--set", s)]

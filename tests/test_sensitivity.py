@@ -1,4 +1,4 @@
-"""sepjax.sensitivity: forward-mode derivatives of every metric against central finite
+"""sepjax.commands.sensitivity: forward-mode derivatives of every metric against central finite
 differences of configs built from scratch (derived keys and trim redone by the config path)."""
 
 import json
@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from conftest import SHORT, make_params
 
-from sepjax import batch, sensitivity
+from sepjax import batch
 from sepjax import metrics as mx
 from sepjax.case import prepare
+from sepjax.commands import sensitivity
 from sepjax.config import KEYS, Config
 from sepjax.integrate import rollout
 
@@ -109,7 +110,7 @@ def test_elasticity_is_the_scaled_derivative(result):
 
 @pytest.mark.slow
 def test_cli_writes_csv_json_and_one_tornado_per_metric(tmp_path, capsys):
-    from sepjax.cli import main
+    from sepjax.commands.cli import main
 
     out = tmp_path / "s"
     args = ["sensitivity", *sum((["--set", s] for s in SHORT), []), "--out", str(out), "--json"]

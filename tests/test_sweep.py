@@ -6,8 +6,10 @@ import json
 import pytest
 from conftest import SHORT
 
-from sepjax import batch, cli, plots, sweep
+from sepjax import batch
+from sepjax.commands import cli, sweep
 from sepjax.config import Config
+from sepjax.output import plots
 
 SETS = [a for s in SHORT for a in ("--set", s)]
 

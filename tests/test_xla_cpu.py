@@ -44,8 +44,9 @@ _CHILD = """
 import json, sys
 import numpy as np
 import pytest
-from sepjax import cli, xla_cpu
-cli.setup_process()
+from sepjax import xla_cpu
+from sepjax.commands import cli, common
+common.setup_process()
 from sepjax.case import prepare
 from sepjax.config import Config
 from sepjax.integrate import simulate
@@ -82,8 +83,8 @@ def test_the_commands_path_gives_the_default_paths_results(short_params):
         [
             sys.executable,
             "-c",
-            "from sepjax import cli, xla_cpu; "
-            "cli.setup_process(); print(xla_cpu.small_loops_active())",
+            "from sepjax import xla_cpu; from sepjax.commands import common; "
+            "common.setup_process(); print(xla_cpu.small_loops_active())",
         ],
         env=env | {xla_cpu.ENV: "off"},
         check=True,

@@ -15,9 +15,12 @@ for an angle).
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import functools
+import json
 import math
+import sys
 import time
 
 import jax
@@ -27,6 +30,7 @@ import numpy as np
 from sepjax import keypath
 from sepjax import metrics as mx
 from sepjax.case import prepare
+from sepjax.commands.common import config_args, out_args, out_dir
 from sepjax.config import KEYS, Config
 from sepjax.integrate import rollout
 from sepjax.keypath import KeyPath
@@ -272,7 +276,7 @@ def write(out, result: dict, *, plots: bool = True) -> list[str]:
     """sensitivity.csv, sensitivity.json and one tornado_<metric>.png per metric."""
     from pathlib import Path
 
-    from sepjax.files import write_json, write_text
+    from sepjax.output.files import write_json, write_text
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -280,7 +284,7 @@ def write(out, result: dict, *, plots: bool = True) -> list[str]:
     write_json(out / "sensitivity.json", public(result))
     names = ["sensitivity.csv", "sensitivity.json"]
     if plots:
-        from sepjax import plots as pl
+        from sepjax.output import plots as pl
 
         for m in result["metrics"]:
             name = f"tornado_{m}.png"
@@ -297,3 +301,53 @@ def write(out, result: dict, *, plots: bool = True) -> list[str]:
 def public(result: dict) -> dict:
     """``result`` without its private entries (for JSON)."""
     return {k: v for k, v in result.items() if not k.startswith("_")}
+
+
+def add_parser(sub) -> None:
+    se = sub.add_parser(
+        "sensitivity",
+        help="every summary metric's derivative with respect to every numeric key (MODEL.md §13)",
+        description="Forward-mode derivatives (smooth contact) of the summary metrics with "
+        "respect to every numeric config key outside [sim], each changed as a config file "
+        "would change it (derived keys and the trim solved again), as elasticities "
+        "d ln m / d ln p (per unit of p where p is 0 or an angle). Writes sensitivity.csv, "
+        "sensitivity.json and a tornado plot per metric (MODEL.md §13).",
+    )
+    config_args(se)
+    out_args(se, plots=None)
+    se.add_argument("--json", action="store_true", help="print sensitivity.json to stdout")
+    se.add_argument("--no-plots", action="store_true", help="skip the tornado plots")
+    se.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    cfg = Config.load(args.config, args.overrides)
+    prepare(cfg)  # bad input fails here, before any output
+    out = out_dir(args.out, args.force)
+    print(f"sepjax: differentiating {len(mx.SCALARS)} metrics in forward mode", file=sys.stderr)
+    r = run(cfg)
+    write(out, r, plots=not args.no_plots)
+    if args.json:
+        print(json.dumps(public(r)))
+    else:
+        print(
+            "elasticities in smooth contact, the three largest of the keys you set "
+            "(derived keys: sensitivity.csv)"
+        )
+        for m in mx.SCALARS:
+            best = ", ".join(f"{k} {e:+.3g}" for k, e in top(r, m, 3))
+            print(f"  {m:<22s} {best}")
+    for line in smooth_hard_warnings(r):
+        print(f"sepjax: warning: {line}", file=sys.stderr)
+    if r["status"] != "ok":
+        print(
+            f"sepjax: warning: the smooth-mode run is not a valid separation (status "
+            f"{r['status']}); its derivatives describe a failed launch",
+            file=sys.stderr,
+        )
+    print(
+        f"wrote {out}/ (sensitivity.csv, sensitivity.json"
+        f"{', tornado plots' if not args.no_plots else ''})",
+        file=sys.stderr if args.json else sys.stdout,
+    )
+    return 0

@@ -13,8 +13,8 @@ import numpy as np  # noqa: E402
 from sepjax import geometry as geo  # noqa: E402
 from sepjax import kinematics as kin  # noqa: E402
 from sepjax import metrics as mx  # noqa: E402
-from sepjax.files import save_figure  # noqa: E402
-from sepjax.plots import gasket_colours, limit_line, stage_lines  # noqa: E402
+from sepjax.output.files import save_figure  # noqa: E402
+from sepjax.output.plots import gasket_colours, limit_line, stage_lines  # noqa: E402
 
 
 def _label(case):

@@ -9,19 +9,25 @@ points, so ``--resume`` skips the rows already written.
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import itertools
 import json
+import sys
+from collections import Counter
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from sepjax import batch
 from sepjax import metrics as mx
 from sepjax.case import prepare
+from sepjax.commands.common import config_args, distributed_args, join, lost, out_args, out_dir
 from sepjax.config import Config, ConfigError, parse_override
-from sepjax.files import write_text
+from sepjax.keys import must
+from sepjax.output.files import write_text
 from sepjax.params import common_slots
 
 METRIC_KEYS = mx.SCALARS
@@ -209,7 +215,137 @@ def run(
         return [table[i] for i in sorted(table)]
     result = read_csv(out / "sweep.csv")
     if plots:
-        from sepjax import plots as pl
+        from sepjax.output import plots as pl
 
         pl.sweep_plots(out, keys, result, METRIC_KEYS)
     return result
+
+
+def add_parser(sub) -> None:
+    sw = sub.add_parser("sweep", help="evaluate a grid or a Monte Carlo batch of configs")
+    config_args(sw)
+    sw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=V1,V2,...",
+        help="a grid axis (repeatable; the full product is run)",
+    )
+    sw.add_argument("--samples", type=int, help="Monte Carlo: number of draws")
+    sw.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=uniform:A:B|normal:M:S",
+        help="a random key (repeatable)",
+    )
+    sw.add_argument("--seed", type=int, default=0, help="Monte Carlo seed (default 0)")
+    sw.add_argument("--chunk", type=int, default=64, help="samples per compiled call (default 64)")
+    out_args(sw, plots=None)
+    sw.add_argument("--resume", type=Path, metavar="DIR", help="continue the sweep in DIR")
+    sw.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    distributed_args(sw)
+    sw.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    from sepjax import distributed
+
+    if args.resume is not None and not (args.resume / "sweep.json").is_file():
+        raise ConfigError(f"--resume {args.resume}: no sweep.json there")
+    joined = join(args)
+    write = not joined or distributed.writes()
+    folder = args.resume if args.resume is not None else args.out
+    try:
+        return _sweep_points(args, write)
+    except batch.ProcessGroupLost as e:
+        lost(
+            f"sepjax: error: lost the process group ({e}); the rows finished before are in "
+            f"{folder}/sweep.csv: continue with sepjax sweep --resume {folder}"
+        )
+
+
+def _sweep_done(table, folder, write):
+    if not write:
+        print(
+            f"process {jax.process_index()}: evaluated its share of {len(table)} rows; "
+            "process 0 writes them"
+        )
+        return 0
+    _warn_statuses(table)
+    modes = Counter(r.get("contact") or "unrecorded" for r in table)
+    what = ", ".join(f"{v} in {k} contact" for k, v in modes.items())
+    print(f"wrote {folder}/sweep.csv ({len(table)} rows: {what})")
+    return 0
+
+
+def _sweep_points(args: argparse.Namespace, write: bool) -> int:
+    if args.resume is not None:
+        cfg = Config.load(args.resume / "base.toml")
+        table = run(
+            cfg,
+            [],
+            args.resume,
+            chunk=args.chunk,
+            resume=True,
+            plots=not args.no_plots,
+            write=write,
+        )
+        return _sweep_done(table, args.resume, write)
+    if args.chunk < 1:
+        raise ConfigError(must("--chunk", args.chunk, "an integer >= 1"))
+    if args.grid and args.samples is not None:
+        raise ConfigError("sweep: give --grid (a product grid) or --samples with --vary, not both")
+    if not args.grid and args.samples is None:
+        raise ConfigError(
+            "sweep: nothing to sweep: give --grid section.key=v1,v2,... or "
+            "--samples N with --vary section.key=uniform:a:b"
+        )
+    if args.samples is not None:
+        if args.samples < 1:
+            raise ConfigError(must("--samples", args.samples, "an integer >= 1"))
+        if not args.vary:
+            raise ConfigError("--samples: needs at least one --vary section.key=uniform:a:b")
+        points = sample_points([parse_vary(v) for v in args.vary], args.samples, args.seed)
+    else:
+        points = grid_points([parse_grid(g) for g in args.grid])
+    cfg = Config.load(args.config, args.overrides)
+    params_list = build(cfg, points)  # a bad key or value fails here, before any output
+    from sepjax.params import coarse_step, nose_out_warning
+
+    for check in (coarse_step, nose_out_warning):
+        found = [m for m in map(check, params_list) if m is not None]
+        if found:
+            print(
+                f"sepjax: warning: {len(found)} of {len(points)} points: {found[0]}",
+                file=sys.stderr,
+            )
+    if not write:  # process 0 checks, clears and fills the folder
+        table = run(cfg, points, args.out, chunk=args.chunk, params_list=params_list, write=False)
+        return _sweep_done(table, args.out, write)
+    out = out_dir(args.out, args.force)
+    out.mkdir(parents=True, exist_ok=True)
+    import tomli_w
+
+    from sepjax.output.files import write_text
+
+    base = {sec: dict(t) for sec, t in cfg.values.items()}
+    table = base.get("sub", {}).get("normal_coefficient_table")
+    if table is not None:  # resume reads base.toml from DIR: keep the table findable
+        base["sub"]["normal_coefficient_table"] = str((cfg.base_dir / table).resolve())
+    write_text(out / "base.toml", tomli_w.dumps(base))
+    table = run(
+        cfg, points, out, chunk=args.chunk, plots=not args.no_plots, params_list=params_list
+    )
+    return _sweep_done(table, out, write)
+
+
+def _warn_statuses(table):
+    bad = Counter(r["status"] for r in table if r["status"] != "ok")
+    if bad:
+        what = ", ".join(f"{v} {k}" for k, v in sorted(bad.items()))
+        print(
+            f"sepjax: warning: {sum(bad.values())} of {len(table)} runs are not valid "
+            f"separations ({what}; see the status and strikes columns)",
+            file=sys.stderr,
+        )

@@ -11,7 +11,7 @@ import tomli_w
 from sepjax import kinematics as kin
 from sepjax import metrics as mx
 from sepjax.config import as_run
-from sepjax.files import atomic_write, write_json, write_text
+from sepjax.output.files import atomic_write, write_json, write_text
 
 
 def trajectory_arrays(result, params) -> dict[str, np.ndarray]:

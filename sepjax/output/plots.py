@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sepjax import kinematics as kin  # noqa: E402
-from sepjax.files import save_figure  # noqa: E402
+from sepjax.output.files import save_figure  # noqa: E402
 
 STAGE_LINES = {2: "lock released", 3: "exit"}
 LIMIT = {"color": "tab:red", "lw": 0.9, "ls": ":"}  # a physical limit drawn on a plot

@@ -7,6 +7,7 @@ Figs. 8–14, summary.csv, table3.csv and report.md with each finding checked.
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 from pathlib import Path
@@ -16,9 +17,10 @@ import numpy as np
 from sepjax import batch
 from sepjax import kinematics as kin
 from sepjax import metrics as mx
+from sepjax.commands.common import config_args, out_args, out_dir
+from sepjax.commands.sweep import METRIC_KEYS, build
 from sepjax.config import Config
-from sepjax.files import write_text
-from sepjax.sweep import METRIC_KEYS, build
+from sepjax.output.files import write_text
 
 CASES = [
     ("1", 20, 2.5e5),
@@ -76,7 +78,7 @@ def run(cfg: Config, out: Path, *, progress=True, plots=True) -> dict:
     _summary_csv(out, summaries, res)
     t3 = _table3(out, summaries)
     if plots:
-        from sepjax import paper_plots
+        from sepjax.output import paper_plots
 
         paper_plots.write_all(out, res, params, CASES)
     findings = check_findings(summaries, res, params)
@@ -341,3 +343,26 @@ def _report(t3, findings, summaries, res, agreement) -> str:
         strikes = ", ".join(x["kind"] for x in s["strikes"]) or "none"
         lines.append(f"| {case} | {n} | {k:.3g} | {vals} | {strikes} |")
     return "\n".join(lines) + "\n"
+
+
+def add_parser(sub) -> None:
+    rp = sub.add_parser("reproduce", help="the paper's case studies (§4.2, §4.3), hard mode")
+    config_args(rp)
+    out_args(rp)
+    rp.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    cfg = Config.load(args.config, args.overrides)
+    out = out_dir(args.out, args.force)
+    r = run(cfg, out, plots=not args.no_plots)
+    print("six runs in hard contact (the paper's step switches), the paper's Cases 1 and 2:")
+    for f in r["findings"]:
+        print(f"  {f['verdict']:>13s}: {f['claim']}")
+    a = r["agreement"]
+    print(
+        f"  Table 3, n = {a['count']}: {a['within_30']} of 6 cells within ±30 % of the paper, "
+        f"{a['within_50']} within ±50 %"
+    )
+    print(f"wrote {out}/ (summary.csv, table3.csv, report.md, figures)")
+    return 0

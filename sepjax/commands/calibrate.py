@@ -29,6 +29,7 @@ keeping Table 2's thrust and elevator moment through ``uuv.cd[0]`` and
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import math
@@ -44,6 +45,8 @@ from sepjax import keypath
 from sepjax import metrics as mx
 from sepjax import trim as trim_mod
 from sepjax.case import prepare
+from sepjax.commands.common import config_args, out_args, out_dir
+from sepjax.commands.reproduce import REGIONS, region_slices
 from sepjax.config import (
     LIST,
     NUM,
@@ -57,7 +60,6 @@ from sepjax.config import (
 from sepjax.integrate import rollout
 from sepjax.keypath import KeyPath
 from sepjax.params import DERIVED, common_slots, derive
-from sepjax.reproduce import REGIONS, region_slices
 
 SCALARS = mx.SCALAR_OF
 TRIM_METRICS = {"thrust": "trim_thrust_N", "elevator_moment": "trim_elevator_moment_Nm"}
@@ -815,7 +817,7 @@ def calibrated_values(cfg: Config, spec: Spec, fitted) -> dict:
 def write(out: Path, cfg: Config, spec: Spec, result: dict, *, plots=True) -> None:
     import tomli_w
 
-    from sepjax.files import write_text
+    from sepjax.output.files import write_text
 
     out.mkdir(parents=True, exist_ok=True)
     fitted = result.pop("_fitted_params")
@@ -825,6 +827,42 @@ def write(out: Path, cfg: Config, spec: Spec, result: dict, *, plots=True) -> No
         out / "calibrated.toml", header + tomli_w.dumps(calibrated_values(cfg, spec, fitted))
     )
     if plots:
-        from sepjax import plots as pl
+        from sepjax.output import plots as pl
 
         pl.calibration(out / "fit.png", result)
+
+
+def add_parser(sub) -> None:
+    ca = sub.add_parser(
+        "calibrate",
+        help="fit unstated parameters to target metrics (MODEL.md §12)",
+        description="Bounded least squares through the simulator: a hard-mode screen of the "
+        "free parameters' box, smooth-mode refinement of the best points with forward-mode "
+        "Jacobians, hard-mode verification on the full run. Writes fit.json, calibrated.toml "
+        "and fit.png. The targets file format is in the README and MODEL.md §12.",
+    )
+    ca.add_argument("targets", type=Path, help="TOML file with [calibrate] and [[target]] tables")
+    config_args(ca)
+    out_args(ca, plots="skip fit.png")
+    ca.set_defaults(func=command)
+
+
+def command(args: argparse.Namespace) -> int:
+    spec = load(args.targets)
+    cfg = Config.load(args.config, args.overrides)
+    case_params(cfg, spec, search=False, contact="hard")  # bad input fails here
+    out = out_dir(args.out, args.force)
+    result = fit(cfg, spec)
+    write(out, cfg, spec, result, plots=not args.no_plots)
+    for t in result["targets"]:
+        print(
+            f"  {t['metric']:<26s} {t['set']}: target {t['value']:.4g}, fit {t['hard']:.4g} (hard)"
+        )
+    for c in result["constraints"]:
+        g, t = (" ".join(str(v) for v in side.values()) for side in (c["greater"], c["than"]))
+        print(f"  {g} > {t}: {'holds' if c['holds_hard'] else 'does not hold'}")
+    print("  " + ", ".join(f"{k} = {v:.5g}" for k, v in result["params"].items()))
+    if result["active_bounds"]:
+        print(f"  at a bound: {', '.join(result['active_bounds'])}")
+    print(f"wrote {out}/ (fit.json, calibrated.toml, fit.png)")
+    return 0
