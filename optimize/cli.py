@@ -57,9 +57,10 @@ from sepjax.commands.common import (
     setup_process,
 )
 from sepjax.config import Config, ConfigError, as_run
+from sepjax.derived import derive
 from sepjax.keys import must
 from sepjax.output.files import write_json, write_text
-from sepjax.params import derive, exact_slots, with_slots
+from sepjax.params import exact_slots, with_slots
 
 PAPER_STIFFNESS = (2.5e5, 5e5, 1e6)  # §4.2, n = 20
 

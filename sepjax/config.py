@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from sepjax import __version__
+from sepjax.derived import DERIVED
 from sepjax.keys import BOOL, INT, LIST, NUM, PATH, STR, TRIM, Key, declared, must
 from sepjax.params import (
-    DERIVED,
     PER_GASKET,
     SECTIONS,
     UUV,

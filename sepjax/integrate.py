@@ -9,9 +9,8 @@ optional progress bar); batches are compiled in ``batch``, gradients in
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -20,7 +19,11 @@ import numpy as np
 from sepjax import geometry as geo
 from sepjax import kinematics as kin
 from sepjax import metrics as mx
+from sepjax._pytree import rebuilt
 from sepjax.dynamics import Switches, contact, free_field, locked_field, vector_field_aux
+
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
 
 class Trajectory(NamedTuple):
@@ -318,18 +321,11 @@ def _segment_blocks(carry: Carry, params, temperature, n):
     return jax.lax.fori_loop(0, n, chunk, (carry, buf))
 
 
-def _without_run_length(params):
+def _without_run_length(params: Params) -> Params:
     """``params`` with ``sim.n_steps`` set to 0: simulate's programs take the run
     length as data, and the step count is static (part of a program's signature).
-    Not validated: nothing reads the count inside these programs."""
-    sim = object.__new__(type(params.sim))
-    for f in dataclasses.fields(params.sim):
-        object.__setattr__(sim, f.name, getattr(params.sim, f.name))
-    object.__setattr__(sim, "n_steps", 0)
-    out = object.__new__(type(params))
-    for f in dataclasses.fields(params):
-        object.__setattr__(out, f.name, sim if f.name == "sim" else getattr(params, f.name))
-    return out
+    Not validated again: nothing reads the count inside these programs."""
+    return rebuilt(params, sim=rebuilt(params.sim, n_steps=0))
 
 
 # The jit boundary of ``simulate``: a run is one program for its first carry, one

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 from sepjax import trim as trim_mod
 from sepjax.config import KEYS
-from sepjax.params import DERIVED, derive
+from sepjax.derived import DERIVED, derive
 
 PATTERN = re.compile(r"^(\w+)\.(\w+)(?:\[(\d+)\]|(\*))?$")
 

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from sepjax._pytree import pytree_dataclass
+from sepjax.derived import DERIVED, derive, get_key
 from sepjax.keys import (
     BOOL,
     INT,
@@ -33,6 +34,7 @@ from sepjax.keys import (
     show,
     validate_fields,
 )
+from sepjax.stability import RK4_LIMIT, stiffest_contact
 
 CONTACT_MODES = ("smooth", "hard")
 CALIBRATED = "calibrated (`sepjax calibrate calibration/paper.toml`)"
@@ -772,129 +774,6 @@ class Sim(_Leaves):
 SECTIONS = {c.SECTION: c for c in (Env, UUV, Sub, Tube, Gaskets, Launch, Sim)}
 
 
-# RK4 is stable on the imaginary axis for |λ dt| ≤ 2√2 (an undamped oscillator).
-RK4_LIMIT = 2.0 * np.sqrt(2.0)
-# Smooth mode's s_y = σ(δ/ε) raises d(k δ s_y)/dδ to k·max(σ(u) + u σ'(u)) ≈ 1.0998 k.
-_u = np.linspace(-20.0, 20.0, 200001)
-_sig = 1.0 / (1.0 + np.exp(-_u))
-SMOOTH_STIFFENING = float(np.max(_sig * (1.0 + _u * (1.0 - _sig))))
-
-
-def stiffest_contact(params) -> tuple[float, int]:
-    """Highest natural frequency [rad/s] of the sub-vehicle on its gaskets, and the count.
-
-    Every gasket of the layout on both walls in contact (as at the start of
-    stage 2, when all are preloaded), lateral and pitch modes coupled, each body
-    pair on its reduced mass and inertia; the sub-vehicle is scanned through
-    the tube so the lever arms of the stiffest position count.
-    """
-    g, s, u, t = params.gaskets, params.sub, params.uuv, params.tube
-    n = int(np.ceil(np.max(g.count) - 1e-9))
-    walls = [g.stiffness] + ([] if g.stiffness_right is None else [g.stiffness_right])
-    k = max(float(np.max(w)) for w in walls) * (SMOOTH_STIFFENING if params.sim.smooth else 1.0)
-    if g.positions is None:
-        x = float(np.min(g.first)) + np.arange(n) * float(np.min(g.spacing))
-    else:
-        x = np.asarray(g.positions, np.float64).reshape(-1, g.max_count)[0, :n]
-    m_s, m_u = float(np.min(s.mass)), float(np.min(u.mass))
-    j_s, j_u = float(np.min(s.inertia)), float(np.min(u.inertia))
-    mu, j = m_s * m_u / (m_s + m_u), j_s * j_u / (j_s + j_u)
-    l1, l2 = float(s.tail_length), float(s.head_length)
-    omega = 0.0
-    for x_s in np.linspace(l1, float(t.length) + l1, 65):
-        d = x - x_s
-        d = d[(d >= -l1) & (d <= l2)]
-        stiff = 2.0 * k * np.array([[d.size, d.sum()], [d.sum(), (d * d).sum()]])
-        scale = np.diag([mu**-0.5, j**-0.5])
-        omega = max(omega, float(np.sqrt(max(np.linalg.eigvalsh(scale @ stiff @ scale)))))
-    return omega, n
-
-
-# Accuracy, not stability: at least 2π/0.25 ≈ 25 steps per period of the
-# stiffest contact mode. Measured on the default case (hard contact, 1 s,
-# against dt = 5e-5 s): at ω·dt = 0.16 every peak metric lies within 0.7 % and
-# the load fluctuation within 4 %; at 0.32 the fluctuation is 9 % low; at 1.6
-# (dt = 1e-2 s, still stable) the peak gasket force is 6 % off and the
-# fluctuation 40 % low. The hard switches, not RK4's own error, set the scale.
-ACCURACY_LIMIT = 0.25
-
-
-# A nose further out of the tube than this at the start is warned of.
-NOSE_OUT_WARN = 1e-3  # m
-
-
-def nose_out_warning(params) -> str | None:
-    """A one-line warning when the sub-vehicle's nose starts out of the tube, else None.
-
-    The model runs (the exposed length is clamped), but it has no hydrodynamics on
-    the sub-vehicle before the launch (MODEL.md §4.6): a body that starts partly
-    in the water is outside what it describes."""
-    s, t = params.sub, params.tube
-    body = float(np.max(s.tail_length + s.head_length))
-    out = body - float(np.min(t.length))
-    if out <= NOSE_OUT_WARN:
-        return None
-    return (
-        f"the sub-vehicle's nose starts {out:.4g} m out of the tube (sub.tail_length + "
-        f"sub.head_length = {body:.4g} m, tube.length = {float(np.min(t.length)):.4g} m); "
-        "the model has no hydrodynamics on it before the launch (MODEL.md §4.6)"
-    )
-
-
-def coarse_step(params) -> str | None:
-    """A one-line warning when sim.dt is stable but too coarse for the contact, else None."""
-    omega, _ = stiffest_contact(params)
-    dt = float(np.max(params.sim.dt))
-    if omega * dt <= ACCURACY_LIMIT:
-        return None
-    return (
-        f"sim.dt = {dt:g} s is stable but coarse: ω·dt = {omega * dt:.3g} on the stiffest gasket "
-        f"contact ({omega:.4g} rad/s); results resolve it for ω·dt <= {ACCURACY_LIMIT:g}, "
-        f"i.e. sim.dt <= {ACCURACY_LIMIT / omega:.2g} s (compare dt and dt/2 with "
-        "`sepjax simulate --check-dt`)"
-    )
-
-
-# Each derived default and the keys it follows (``derive``), in dependency order.
-DERIVED_FROM = {
-    "tube.length": ("sub.tail_length", "sub.head_length"),
-    "gaskets.spacing": ("tube.length", "gaskets.first", "gaskets.count"),
-    "uuv.volume": ("uuv.mass", "sub.mass", "sub.volume", "env.rho"),
-}
-DERIVED = tuple(DERIVED_FROM)
-
-
-def _get(params, key):
-    section, name = key.split(".")
-    return getattr(getattr(params, section), name)
-
-
-def derive(params, keys, *, concrete: bool = False) -> dict:
-    """The sections of ``params`` with the derived defaults in ``keys`` recomputed.
-
-    Traceable; returns ``{section: dataclass}`` for ``params.replace(**...)``.
-
-    * tube.length = l_s1 + l_s2 (the nose flush with the exit);
-    * gaskets.spacing = (L_la − 2 x_1)/(⌈n⌉ − 1) (evenly spread);
-    * uuv.volume: the composite neutrally buoyant before launch,
-      (m_u + m_s)/ρ − V_s with a flooded tube, (m_u + m_s)/ρ with a dry one, 0 when ρ = 0.
-    """
-    xp = np if concrete else jnp
-    f = (lambda v: np.asarray(v, np.float64)) if concrete else (lambda v: v)
-    s, t, g, u, rho = params.sub, params.tube, params.gaskets, params.uuv, params.env.rho
-    out = {}
-    if "tube.length" in keys:
-        t = out["tube"] = t.replace(length=f(s.tail_length + s.head_length))
-    if "gaskets.spacing" in keys:
-        spacing = (t.length - 2 * g.first) / (xp.ceil(g.count) - 1)
-        out["gaskets"] = g.replace(spacing=f(spacing))
-    if "uuv.volume" in keys:
-        safe = xp.where(rho == 0, 1.0, rho)
-        wet = s.volume if t.flooded else 0.0
-        out["uuv"] = u.replace(volume=f(xp.where(rho == 0, 0.0, (u.mass + s.mass) / safe - wet)))
-    return out
-
-
 @pytree_dataclass
 class Params:
     """Everything one separation needs. Cross-section checks run here."""
@@ -915,7 +794,7 @@ class Params:
 
     def _derive(self):
         """Fill the derived defaults (None) from the other values (MODEL.md §2)."""
-        missing = [k for k in DERIVED if _get(self, k) is None]
+        missing = [k for k in DERIVED if get_key(self, k) is None]
         if "tube.length" in missing:
             object.__setattr__(self, "tube", derive(self, ["tube.length"], concrete=True)["tube"])
         g = self.gaskets

@@ -29,9 +29,9 @@ import numpy as np
 
 from sepjax import keypath
 from sepjax.config import KEYS, ConfigError
+from sepjax.derived import DERIVED
 from sepjax.keypath import KeyPath
 from sepjax.keys import NUM
-from sepjax.params import DERIVED
 
 KINDS = ("uniform", "normal", "relative_uniform", "relative_normal")
 PER_GASKET = ("gaskets.stiffness",)

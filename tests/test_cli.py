@@ -250,7 +250,7 @@ def test_a_stable_but_coarse_step_warns_and_check_dt_compares_dt_with_half_of_it
     from conftest import make_params
 
     from sepjax import metrics as mx
-    from sepjax.params import coarse_step
+    from sepjax.stability import coarse_step
 
     assert coarse_step(make_params()) is None  # the default step resolves the contact
     msg = coarse_step(make_params("sim.dt=1e-2", 'sim.contact="hard"', "sim.save_every=1"))

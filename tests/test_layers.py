@@ -39,9 +39,21 @@ def modules():
             yield name, ast.parse(path.read_text())
 
 
-def imports(tree):
-    """(module, names) of every import, at any depth (lazy imports included)."""
+def type_only(tree) -> set[int]:
+    """ids of the nodes under ``if TYPE_CHECKING:``: imports for annotations, never run."""
+    out = set()
     for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            out |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
+    return out
+
+
+def imports(tree):
+    """(module, names) of every import that runs, at any depth (lazy imports included)."""
+    skip = type_only(tree)
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
         if isinstance(node, ast.Import):
             for a in node.names:
                 yield a.name, []

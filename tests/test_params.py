@@ -82,7 +82,7 @@ def test_the_rk4_bound_separates_stable_from_unstable_steps():
     from sepjax.case import prepare
     from sepjax.config import Config
     from sepjax.integrate import simulate
-    from sepjax.params import RK4_LIMIT, stiffest_contact
+    from sepjax.stability import RK4_LIMIT, stiffest_contact
 
     p, _ = prepare(
         Config.load(
@@ -220,7 +220,7 @@ def test_a_graded_config_is_written_back_runnable():
 
 
 def test_a_nose_out_of_the_tube_at_the_start_is_warned_of_in_one_line():
-    from sepjax.params import nose_out_warning
+    from sepjax.stability import nose_out_warning
 
     assert nose_out_warning(make_params()) is None  # nose flush with the exit
     msg = nose_out_warning(make_params("sub.head_length=4.0", "tube.length=3.2"))

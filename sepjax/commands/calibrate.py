@@ -57,9 +57,10 @@ from sepjax.config import (
     as_run,
     read_toml,
 )
+from sepjax.derived import DERIVED, derive
 from sepjax.integrate import rollout
 from sepjax.keypath import KeyPath
-from sepjax.params import DERIVED, common_slots, derive
+from sepjax.params import common_slots
 
 SCALARS = mx.SCALAR_OF
 TRIM_METRICS = {"thrust": "trim_thrust_N", "elevator_moment": "trim_elevator_moment_Nm"}

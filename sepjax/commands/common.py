@@ -155,7 +155,7 @@ def check_out(out: Path, force: bool) -> None:
 
 def warn_params(params) -> None:
     """The warnings a config's Params may earn: a coarse step, a nose out of the tube."""
-    from sepjax.params import coarse_step, nose_out_warning
+    from sepjax.stability import coarse_step, nose_out_warning
 
     for msg in (coarse_step(params), nose_out_warning(params)):
         if msg is not None:

@@ -32,10 +32,11 @@ from sepjax import metrics as mx
 from sepjax.case import prepare
 from sepjax.commands.common import config_args, out_args, out_dir
 from sepjax.config import KEYS, Config
+from sepjax.derived import DERIVED, DERIVED_FROM
 from sepjax.integrate import rollout
 from sepjax.keypath import KeyPath
 from sepjax.keys import LIST, NUM, TRIM
-from sepjax.params import DERIVED, DERIVED_FROM, with_contact
+from sepjax.params import with_contact
 
 # Integration settings are numerics, not the launch: no sensitivities to them.
 SKIPPED_SECTIONS = ("sim", "sepjax")

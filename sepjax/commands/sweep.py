@@ -311,7 +311,7 @@ def _sweep_points(args: argparse.Namespace, write: bool) -> int:
         points = grid_points([parse_grid(g) for g in args.grid])
     cfg = Config.load(args.config, args.overrides)
     params_list = build(cfg, points)  # a bad key or value fails here, before any output
-    from sepjax.params import coarse_step, nose_out_warning
+    from sepjax.stability import coarse_step, nose_out_warning
 
     for check in (coarse_step, nose_out_warning):
         found = [m for m in map(check, params_list) if m is not None]
