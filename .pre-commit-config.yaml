@@ -5,3 +5,11 @@ repos:
     hooks:
       - id: ruff-check
       - id: ruff-format
+  - repo: local
+    hooks:
+      - id: pyright
+        name: pyright (basic mode, the physics core; pinned in the test extra)
+        entry: pyright
+        language: system
+        types: [python]
+        pass_filenames: false

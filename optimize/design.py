@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sepjax._pytree import pytree_dataclass
+from sepjax._pytree import Tree, pytree_dataclass
 from sepjax.keys import check
 from sepjax.params import with_slots
 
@@ -41,7 +41,7 @@ def padded(params):
 
 
 @pytree_dataclass
-class Design:
+class Design(Tree):
     """One gasket scheme: stiffness k_e [N/m], count n (may be relaxed), spacing Δl [m]."""
 
     stiffness: float
@@ -53,7 +53,7 @@ class Design:
 
 
 @pytree_dataclass
-class Bounds:
+class Bounds(Tree):
     """Box of the design search; ``spacing_max`` depends on the count.
 
     ``first`` (x_1) and ``tube_length`` (L_la) come from the params the

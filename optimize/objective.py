@@ -24,7 +24,7 @@ import numpy as np
 
 from optimize import design as dz
 from optimize.constraints import violations
-from sepjax._pytree import pytree_dataclass, static
+from sepjax._pytree import Tree, pytree_dataclass, static
 from sepjax.integrate import rollout
 from sepjax.keys import check
 from sepjax.metrics import Metrics
@@ -34,7 +34,7 @@ PENALTY = 1e3  # weight of the squared, normalised constraint violations
 
 
 @pytree_dataclass
-class Objective:
+class Objective(Tree):
     """Weight w ∈ [0, 1] (1: pitch only), baseline P₀ [rad], F₀ [N], temperatures."""
 
     weight: float

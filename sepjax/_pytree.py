@@ -15,6 +15,7 @@ once, when a user constructs a value; so unflattening here bypasses
 from __future__ import annotations
 
 import dataclasses
+from typing import Any, Self, dataclass_transform
 
 import jax
 
@@ -26,8 +27,17 @@ def static(default=dataclasses.MISSING):
     return dataclasses.field(default=default, metadata={"static": True})
 
 
+class Tree:
+    """Base of the pytree dataclasses: ``replace`` (``dataclasses.replace``, so the
+    new value is validated as a constructed one is)."""
+
+    def replace(self, **changes: Any) -> Self:
+        return dataclasses.replace(self, **changes)  # pyright: ignore[reportArgumentType]
+
+
+@dataclass_transform(frozen_default=True, field_specifiers=(dataclasses.field, static))
 def pytree_dataclass(cls):
-    """Make ``cls`` a frozen dataclass and register it as a pytree."""
+    """Make ``cls`` (a subclass of ``Tree``) a frozen dataclass and register it as a pytree."""
     cls = dataclasses.dataclass(frozen=True)(cls)
     fields = dataclasses.fields(cls)
     data = tuple(f.name for f in fields if not f.metadata.get("static"))
@@ -47,7 +57,6 @@ def pytree_dataclass(cls):
 
     jax.tree_util.register_pytree_with_keys(cls, flatten, unflatten)
     cls.tree_unflatten = classmethod(lambda _, aux, children: unflatten(aux, children))
-    cls.replace = lambda self, **kw: dataclasses.replace(self, **kw)
     return cls
 
 

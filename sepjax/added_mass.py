@@ -20,20 +20,25 @@ Units: kg, kg m², m/s, N, N m.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
 
 from sepjax import geometry as geo
 from sepjax import kinematics as kin
 
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
-def uuv_coefficients(params):
+
+def uuv_coefficients(params: Params):
     """(X_u̇, Z_ẇ, M_q̇): the added masses [kg, kg] and inertia [kg m²]."""
     a = jnp.asarray(params.uuv.added_mass)
     return a[0], a[1], a[2]
 
 
-def uuv_velocity_terms(vel_b, q_rate, params):
+def uuv_velocity_terms(vel_b, q_rate, params: Params):
     """The acceleration-free part of the UUV's added-mass force (B) and moment."""
     x, z, _ = uuv_coefficients(params)
     u, w = vel_b[0], vel_b[1]
@@ -41,7 +46,7 @@ def uuv_velocity_terms(vel_b, q_rate, params):
     return force, (x - z) * u * w
 
 
-def uuv_accelerations(force_b, moment, vel_b, q_rate, params):
+def uuv_accelerations(force_b, moment, vel_b, q_rate, params: Params):
     """UUV body-frame acceleration a_B (2,) and η̈1 with its added mass."""
     x, z, m = uuv_coefficients(params)
     fv, mv = uuv_velocity_terms(vel_b, q_rate, params)
@@ -50,12 +55,12 @@ def uuv_accelerations(force_b, moment, vel_b, q_rate, params):
     return a, (moment + mv) / (params.uuv.inertia + m)
 
 
-def lambdas(xi_e, params):
+def lambdas(xi_e, params: Params):
     l2 = params.sub.head_length
     return l2 - xi_e, 0.5 * (l2**2 - xi_e**2), (l2**3 - xi_e**3) / 3.0
 
 
-def exposed_rate(q, qd, params, smooth):
+def exposed_rate(q, qd, params: Params, smooth):
     """ξ_e and dξ_e/dt, through the same (smooth or hard) clamp the loads use."""
 
     def xi(x_s, eta2):
@@ -71,7 +76,7 @@ def sub_axes(eta2):
     return jnp.stack([-s2, c2]), jnp.stack([-c2, -s2])
 
 
-def sub_solve(force_b, moment, v_s_b, omega_s, eta2, xi_e, xi_e_dot, params):
+def sub_solve(force_b, moment, v_s_b, omega_s, eta2, xi_e, xi_e_dot, params: Params):
     """Absolute acceleration a_s (B, (2,)) and ω̇ = η̈1 + η̈2 of the sub-vehicle.
 
     ``force_b`` and ``moment`` are every other load on it (B components, about
@@ -99,7 +104,7 @@ def sub_solve(force_b, moment, v_s_b, omega_s, eta2, xi_e, xi_e_dot, params):
     return a_x * e_x + a_y * e_y, w_dot
 
 
-def impulse(y, params, switches_locked, smooth):
+def impulse(y, params: Params, switches_locked, smooth):
     """The fluid's added-mass impulse: linear in A (2,) and angular about A's origin."""
     q, qd = kin.positions(y), kin.velocities(y)
     p = kin.pose(y)

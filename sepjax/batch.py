@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -33,6 +33,9 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from sepjax import metrics as mx
 from sepjax.integrate import Trajectory, rollout
+
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
 OK, STATUS = mx.OK, mx.STATUS  # per-sample codes: metrics.status
 
@@ -68,7 +71,7 @@ def groups(params_list: Sequence) -> list[list[int]]:
     return list(out.values())
 
 
-def stack(params_list: Sequence) -> object:
+def stack(params_list: Sequence[Params]) -> Params:
     """One Params with a leading batch axis on every leaf.
 
     Raises ValueError when the samples differ in a static field (a mode or an
@@ -97,7 +100,7 @@ def size(batched) -> int:
     return int(np.shape(jax.tree_util.tree_leaves(batched)[0])[0])
 
 
-def _run(params, temperature, keep_trajectory: bool):
+def _run(params: Params, temperature, keep_trajectory: bool):
     r = rollout(params, temperature=temperature)
     return r.metrics, (r.trajectory if keep_trajectory else None)
 
@@ -119,7 +122,7 @@ def mesh(devices=None) -> Mesh:
 
 
 def evaluate(
-    batched,
+    batched: Params,
     *,
     chunk: int = 64,
     temperature=None,

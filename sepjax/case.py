@@ -7,11 +7,16 @@ two, so the config layer never calls the solver.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from pathlib import Path
+
 from sepjax import trim as trim_mod
 from sepjax.config import Config, ConfigError
+from sepjax.params import Params
+from sepjax.trim import Trim
 
 
-def prepare(cfg: Config, *, relaxed_count: bool = False):
+def prepare(cfg: Config, *, relaxed_count: bool = False) -> tuple[Params, Trim | None]:
     """``(params, trim)``: the config's Params, trimmed when its trim keys say "trim"
     (``trim`` is then a ``trim.Trim``, else None). Errors are one-line ``ConfigError``s."""
     params = cfg.build(relaxed_count=relaxed_count)
@@ -23,6 +28,8 @@ def prepare(cfg: Config, *, relaxed_count: bool = False):
         raise ConfigError(str(e)) from None
 
 
-def load(path=None, overrides=(), **kw):
+def load(
+    path: str | Path | None = None, overrides: Sequence[str] = (), **kw
+) -> tuple[Params, Trim | None]:
     """``prepare(Config.load(path, overrides))``."""
     return prepare(Config.load(path, overrides), **kw)

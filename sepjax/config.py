@@ -12,6 +12,7 @@ import difflib
 import math
 import tomllib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,6 +32,9 @@ from sepjax.params import (
     Tube,
     exact_slots,
 )
+
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
 
 def _config_keys(cls) -> dict[str, Key]:
@@ -229,6 +233,7 @@ class Config:
         duration = sim.pop("duration", Sim.DEFAULT_DURATION)
         for name, value in (("duration", duration), ("dt", dt)):
             r = KEYS["sim"][name]
+            assert r.range is not None  # sim.duration and sim.dt declare one
             if not r.range.holds(value):
                 raise ConfigError(must(f"sim.{name}", value, r.range.describe(r.unit)))
         sim["n_steps"] = max(1, int(round(duration / dt)))
@@ -264,11 +269,11 @@ def _written(k: Key, v, count: int = 0):
     return math.degrees(x) if k.degrees else x
 
 
-def as_run(params) -> dict:
+def as_run(params: Params) -> dict:
     """Every key of the configuration as run, derived values and trim included;
     ``gaskets.max_count`` only where it pads the layout (otherwise it is derived
     again from the count, so a written config stays free to change the count)."""
-    out = {"sepjax": {"version": __version__}}
+    out: dict[str, dict] = {"sepjax": {"version": __version__}}
     for section, table in KEYS.items():
         if section == "sepjax":
             continue

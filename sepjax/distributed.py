@@ -44,7 +44,11 @@ class Group:
                 "--coordinator, --num-processes and --process-id: give all three "
                 "(or --distributed alone, to read them from the cluster)"
             )
-        if self.coordinator is not None:
+        if (  # all three are given, or none
+            self.coordinator is not None
+            and self.num_processes is not None
+            and self.process_id is not None
+        ):
             host, _, port = self.coordinator.rpartition(":")
             if not host or not port.isdigit() or not 0 < int(port) < 65536:
                 raise ValueError(

@@ -6,7 +6,7 @@ State y = (q, q̇), shape (12,), read by name through ``kinematics.pose`` and
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -24,6 +24,9 @@ from sepjax.kinematics import (
     velocities,
 )
 
+if TYPE_CHECKING:
+    from sepjax.params import Params
+
 
 class Switches(NamedTuple):
     """Discrete switches, decided once per RK4 step from its start (§7)."""
@@ -31,7 +34,7 @@ class Switches(NamedTuple):
     locked: jnp.ndarray  # stage 1: sub-vehicle locked in the tube
     thrust: jnp.ndarray  # launch thrust acts
     latched: jnp.ndarray  # stage 3: tail has left the tube; tube forces off
-    force: jnp.ndarray | None = None  # the step's thrust [N]; None: launch.force
+    force: jnp.ndarray | float | None = None  # the step's thrust [N]; None: launch.force
 
 
 class Aux(NamedTuple):
@@ -47,7 +50,7 @@ class Aux(NamedTuple):
     xi_right: jnp.ndarray
 
 
-def uuv_external(q, qd, params):
+def uuv_external(q, qd, params: Params):
     """Forces on the UUV other than the interaction, in B, and its moment."""
     eta1, u = pose(q).eta1, params.uuv
     hydro_f, hydro_m = fz.uuv_hydro(uuv_velocity_b(q, qd), rates(qd).w1, params)
@@ -60,7 +63,7 @@ def uuv_external(q, qd, params):
     return force, u.elevator_moment + hydro_m
 
 
-def stage1_accelerations(q, qd, params, uuv_force, uuv_moment):
+def stage1_accelerations(q, qd, params: Params, uuv_force, uuv_moment):
     """Composite-body accelerations (eq 41): returns q̈ with the sub's part zero."""
     m_u, m_s = params.uuv.mass, params.sub.mass
     eta1, w1 = pose(q).eta1, rates(qd).w1
@@ -85,7 +88,7 @@ def stage1_accelerations(q, qd, params, uuv_force, uuv_moment):
     return jnp.concatenate([geo.b_to_a(a_u, eta1), eta1_dd[None], zero])
 
 
-def interaction(q, params, switches: Switches, smooth: bool):
+def interaction(q, params: Params, switches: Switches, smooth: bool):
     """Thrust plus gaskets on the sub-vehicle: force in B, moment on the sub,
     moment on the UUV (opposite forces at the same points), and the Aux."""
     x_s, y_s, eta2 = pose(q)[3:]
@@ -107,7 +110,9 @@ def interaction(q, params, switches: Switches, smooth: bool):
     return force_b, g_moment_sub, g_moment_uuv + t_moment_uuv, aux
 
 
-def stage23_accelerations(q, qd, params, switches, smooth, uuv_force, uuv_moment, inter=None):
+def stage23_accelerations(
+    q, qd, params: Params, switches, smooth, uuv_force, uuv_moment, inter=None
+):
     """Newton–Euler for each body (eq 36): q̈ and the Aux. ``inter`` is
     ``interaction(q, …)`` where the caller has it already."""
     m_s = params.sub.mass

@@ -8,10 +8,15 @@ receives the exact opposite at the same point (momentum conservation).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax.numpy as jnp
 import numpy as np
 
 from sepjax import geometry as geo
+
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
 
 def polyval(coeffs, x):
@@ -24,7 +29,7 @@ def weight(mass, eta1, g):
     return -mass * g * jnp.stack([jnp.sin(eta1), jnp.cos(eta1)])
 
 
-def sub_buoyancy(eta1, eta2, xi_e, params, locked):
+def sub_buoyancy(eta1, eta2, xi_e, params: Params, locked):
     """Sub-vehicle buoyancy in B and its moment about the sub centroid (§4.1).
 
     Flooded tube: ρ g V_s at ξ_b = (l_s2 − l_s1)/2 always. Dry tube: only the
@@ -42,7 +47,7 @@ def sub_buoyancy(eta1, eta2, xi_e, params, locked):
     return force, -xi_b * mag * jnp.sin(eta1 + eta2), xi_b
 
 
-def uuv_hydro(v_b, eta1_dot, params):
+def uuv_hydro(v_b, eta1_dot, params: Params):
     """UUV hydrodynamic force in B and moment from the polynomial coefficients (§4.2)."""
     u_, rho = params.uuv, params.env.rho
     u, w = v_b[0], v_b[1]
@@ -60,13 +65,13 @@ def uuv_hydro(v_b, eta1_dot, params):
     return force, moment
 
 
-def uuv_buoyancy(eta1, params):
+def uuv_buoyancy(eta1, params: Params):
     """ρ g V_u (sin η1, cos η1) in B, at o_B."""
     mag = params.env.rho * params.env.g * params.uuv.volume
     return mag * jnp.stack([jnp.sin(eta1), jnp.cos(eta1)])
 
 
-def launch_thrust(x_s, y_s, eta2, params, force=None):
+def launch_thrust(x_s, y_s, eta2, params: Params, force=None):
     """Thrust f along x_D on the sub-vehicle, in C, and its point (the tail centre) in C;
     ``force`` [N] where the profile sets it, else launch.force."""
     c2, s2 = jnp.cos(eta2), jnp.sin(eta2)
@@ -75,7 +80,7 @@ def launch_thrust(x_s, y_s, eta2, params, force=None):
     return f * jnp.stack([c2, s2]), jnp.stack([x_s - l1 * c2, y_s - l1 * s2])
 
 
-def gasket_forces(x_s, y_s, eta2, params, smooth: bool):
+def gasket_forces(x_s, y_s, eta2, params: Params, smooth: bool):
     """Per-slot gasket forces on the sub-vehicle (§4.5), each side shape (N_max,).
 
     Returns (f_left, f_right, comp_left, comp_right, geometry): f are the
@@ -95,7 +100,7 @@ def gasket_forces(x_s, y_s, eta2, params, smooth: bool):
     return k_l * act_l, k_r * act_r, act_l, act_r, (d_l, d_r, xi_l, xi_r, x_i)
 
 
-def gasket_resultant(f_l, f_r, x_s, x_i, params):
+def gasket_resultant(f_l, f_r, x_s, x_i, params: Params):
     """Net gasket force on the sub (in C), its moment about the sub centroid,
     and the moment about o_B of the opposite forces on the UUV.
 
@@ -126,7 +131,7 @@ def lift_force(u, w, area, slope):
     return -0.5 * area * slope * u * w
 
 
-def sub_hydro(v_s_b, omega_s, eta2, xi_e, raw_xi_e, params, smooth: bool):
+def sub_hydro(v_s_b, omega_s, eta2, xi_e, raw_xi_e, params: Params, smooth: bool):
     """Exposed-length hydrodynamics of the sub-vehicle (§4.6), force in B and moment.
 
     ``v_s_b`` is the absolute centroid velocity in B components, ``omega_s``

@@ -6,8 +6,13 @@ UUV frame B (T_BC = R(π/2)). Lengths in m, angles in rad.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
+
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
 
 def c_to_b(v):
@@ -64,7 +69,7 @@ def slot_weights(gaskets):
     return jnp.where(i <= gaskets.count + 1e-9, 1.0, 0.0)
 
 
-def compressions(x_s, y_s, eta2, x_i, params):
+def compressions(x_s, y_s, eta2, x_i, params: Params):
     """Left and right compressions δ_L, δ_R and body stations ξ_L, ξ_R, each (N,) [m]."""
     r_la, r_s = params.tube.radius, params.sub.radius
     l_e = params.natural_length
@@ -78,7 +83,7 @@ def compressions(x_s, y_s, eta2, x_i, params):
     return delta_l, delta_r, xi_l, xi_r
 
 
-def on_body(xi, params, smooth: bool):
+def on_body(xi, params: Params, smooth: bool):
     """s_x = H(ξ + l_s1) H(l_s2 − ξ): the gasket's line meets the side wall."""
     w = params.sim.eps_station
     return step(xi + params.sub.tail_length, w, smooth) * step(
@@ -86,12 +91,12 @@ def on_body(xi, params, smooth: bool):
     )
 
 
-def tail_station(x_s, eta2, params):
+def tail_station(x_s, eta2, params: Params):
     """Tube-axis coordinate x_C of the tail centre, x_s − l_s1 cos η2 [m]."""
     return x_s - params.sub.tail_length * jnp.cos(eta2)
 
 
-def exposed_start(x_s, eta2, params, smooth: bool):
+def exposed_start(x_s, eta2, params: Params, smooth: bool):
     """ξ_e = clamp((L_la − x_s)/cos η2, −l_s1, l_s2): first station beyond the exit [m]."""
     raw = (params.tube.length - x_s) / jnp.cos(eta2)
     s = params.sub

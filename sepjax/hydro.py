@@ -18,8 +18,9 @@ from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
+from jax.typing import ArrayLike
 
-from sepjax._pytree import pytree_dataclass, static
+from sepjax._pytree import Tree, pytree_dataclass, static
 
 UUV_COLUMNS = ("alpha_deg", "cl", "cd", "cm")
 SUB_COLUMNS = ("alpha_deg", "cn")
@@ -123,12 +124,12 @@ def _end_slope(h0, h1, d0, d1):
 
 
 @pytree_dataclass
-class CnTable:
+class CnTable(Tree):
     """c_n(α) nodes: α [rad] ascending, values, Hermite slopes; ``source`` is the CSV path."""
 
-    alpha: jnp.ndarray
-    cn: jnp.ndarray
-    slope: jnp.ndarray
+    alpha: ArrayLike  # (m,)
+    cn: ArrayLike  # (m,)
+    slope: ArrayLike  # (m,)
     source: str = static("")
 
     @classmethod

@@ -89,7 +89,7 @@ def _rk4(f, t, y, dt, args, k1):
     return y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def initial_state(params):
+def initial_state(params: Params):
     """y0: trimmed stage-1 state with the sub-vehicle locked (x_s = l_s1), (12,)."""
     u = params.uuv
     heading = u.pitch - u.alpha
@@ -99,7 +99,7 @@ def initial_state(params):
     return kin.state(q0, qd0)
 
 
-def launch_steps(params):
+def launch_steps(params: Params):
     """Step indices where the lock releases and the thrust ends (§7)."""
     dt = params.sim.dt
     k0 = jnp.round(params.launch.time / dt)
@@ -107,7 +107,7 @@ def launch_steps(params):
     return k0, k1
 
 
-def switches_at(k, y, latched, params) -> Switches:
+def switches_at(k, y, latched, params: Params) -> Switches:
     """Switches for the step that starts at index k in state y. A piecewise thrust
     holds its value at the step's midpoint through the step (exact impulse where the
     knots fall on steps; MODEL.md §4.4)."""
@@ -154,7 +154,7 @@ def _slope(field):
     return lambda t, y, args: (field(t, y, args), ())
 
 
-def _step(carry: Carry, params, temperature, form: Form):
+def _step(carry: Carry, params: Params, temperature, form: Form):
     dt = params.sim.dt
     t = carry.k * dt
     sw = switches_at(carry.k, carry.y, carry.latched, params)
@@ -184,7 +184,7 @@ def _step(carry: Carry, params, temperature, form: Form):
     return Carry(carry.k + 1, y_next, sw.latched, acc)
 
 
-def _sample(carry: Carry, params):
+def _sample(carry: Carry, params: Params):
     """The saved sample at ``carry``: its state with the switches and the Aux of the
     step starting there (the first RK4 stage's, evaluated once more: only its
     contact loads, which is all the Aux reads, dynamics.interaction)."""
@@ -202,7 +202,7 @@ def _sample(carry: Carry, params):
     )
 
 
-def _start(params, y0) -> Carry:
+def _start(params: Params, y0) -> Carry:
     carry = Carry(jnp.zeros((), jnp.int64), y0, jnp.zeros((), bool), mx.init(params, y0))
     # Strongly typed leaves, as a scan step returns them, so a carry that crosses
     # a jit boundary (``simulate``'s segments) keeps one abstract type. Every float
@@ -215,7 +215,7 @@ def _start(params, y0) -> Carry:
         for a in jax.tree_util.tree_leaves(params)
         if jnp.issubdtype(jnp.result_type(a), jnp.floating)
     ]
-    zero = 0.0 * sum(jnp.sum(a) for a in floats)
+    zero = jnp.asarray(0.0 * sum(jnp.sum(a) for a in floats))
 
     def typed(a):
         a = jnp.asarray(a, dtype=jnp.result_type(a))
@@ -225,7 +225,7 @@ def _start(params, y0) -> Carry:
 
 
 @functools.partial(jax.checkpoint, static_argnums=(3,))
-def _block(carry: Carry, params, temperature, form: Form) -> Carry:
+def _block(carry: Carry, params: Params, temperature, form: Form) -> Carry:
     """``sim.save_every`` steps from ``carry``: one scan, so the compiled program
     holds one copy of the RK4 step (it dominates the compile time)."""
 
@@ -235,7 +235,7 @@ def _block(carry: Carry, params, temperature, form: Form) -> Carry:
     return jax.lax.scan(one, carry, None, params.sim.save_every)[0]
 
 
-def _advance(carry: Carry, params, temperature, n_chunks: int, form: Form):
+def _advance(carry: Carry, params: Params, temperature, n_chunks: int, form: Form):
     """``n_chunks`` blocks of ``sim.save_every`` steps: (carry, their n_chunks samples)."""
 
     def chunk(carry, _):
@@ -244,7 +244,7 @@ def _advance(carry: Carry, params, temperature, n_chunks: int, form: Form):
     return jax.lax.scan(chunk, carry, None, n_chunks)
 
 
-def _finish(carry: Carry, samples, params, temperature) -> Result:
+def _finish(carry: Carry, samples, params: Params, temperature) -> Result:
     """The Result from the final carry and the samples before it, (n_chunks, …)."""
     last = _sample(carry, params)  # the final state, as one more sample
     samples = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b[None]]), samples, last)
@@ -252,7 +252,7 @@ def _finish(carry: Carry, samples, params, temperature) -> Result:
 
 
 def rollout(
-    params, y0=None, *, temperature=None, branch: bool = False, unroll: bool = True
+    params: Params, y0=None, *, temperature=None, branch: bool = False, unroll: bool = True
 ) -> Result:
     """Integrate one separation; pure and traceable.
 
@@ -294,7 +294,7 @@ SIMULATE_FORM = Form(branch=True, unroll=False)
 
 
 @jax.jit
-def compiled_rollout(params, temperature) -> Result:
+def compiled_rollout(params: Params, temperature) -> Result:
     """``rollout`` in simulate's form (SIMULATE_FORM) jitted whole, one scan
     (``simulate`` runs the same in segments)."""
     return rollout(params, temperature=temperature, **SIMULATE_FORM._asdict())
@@ -307,7 +307,7 @@ def compiled_rollout(params, temperature) -> Result:
 SEGMENT = 500
 
 
-def _segment_blocks(carry: Carry, params, temperature, n):
+def _segment_blocks(carry: Carry, params: Params, temperature, n):
     """The first ``n`` (≤ SEGMENT, data) blocks from ``carry``: (carry, their
     samples in a (SEGMENT, …) buffer whose rows past ``n`` are zeros)."""
     shapes = jax.eval_shape(_sample, carry, params)
@@ -357,7 +357,7 @@ def compiled_programs() -> int:
     return _TRACES[0]
 
 
-def simulate(params, *, temperature=None, progress: bool = False) -> Result:
+def simulate(params: Params, *, temperature=None, progress: bool = False) -> Result:
     """Compile (once per static configuration other than the run length) and run
     ``rollout`` in SIMULATE_FORM, SEGMENT saved blocks per call; the same Result to
     rounding (other programs, 1e-12 relative).

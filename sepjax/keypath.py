@@ -11,12 +11,16 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from typing import TYPE_CHECKING
 
 import jax.numpy as jnp
 
 from sepjax import trim as trim_mod
 from sepjax.config import KEYS
 from sepjax.derived import DERIVED, derive
+
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
 PATTERN = re.compile(r"^(\w+)\.(\w+)(?:\[(\d+)\]|(\*))?$")
 
@@ -54,7 +58,7 @@ class KeyPath:
         return self.key + tail
 
 
-def get(params, k: KeyPath):
+def get(params: Params, k: KeyPath):
     """The value of ``k`` in config units (a factor reads the whole value)."""
     v = getattr(getattr(params, k.section), k.name)
     if k.index is not None:
@@ -62,7 +66,7 @@ def get(params, k: KeyPath):
     return jnp.degrees(v) if k.degrees else v
 
 
-def put(params, k: KeyPath, value):
+def put(params: Params, k: KeyPath, value):
     """``params`` with ``k`` set to ``value`` (config units; a factor multiplies).
 
     Derived defaults and the trim are not recomputed: ``rederive`` and ``retrim``.
@@ -78,7 +82,7 @@ def put(params, k: KeyPath, value):
     return params.replace(**{k.section: obj.replace(**{k.name: new})})
 
 
-def rederive(params, keys, offsets=None):
+def rederive(params: Params, keys, offsets=None):
     """``params`` with the derived keys in ``keys`` computed again, in dependency order
     (MODEL.md §2); ``offsets`` {key: Δ} adds Δ to a derived value before the keys
     that depend on it are derived (how a change of a derived key itself propagates)."""
@@ -88,11 +92,12 @@ def rederive(params, keys, offsets=None):
             params = params.replace(**derive(params, [key]))
         if key in offsets:
             k = KeyPath.parse(key)
+            assert k is not None  # a derived key is section.key
             params = put(params, k, get(params, k) + offsets[key])
     return params
 
 
-def retrim(params):
+def retrim(params: Params):
     """``params`` trimmed again (traceable; its derivative is implicit, ``trim.newton``)."""
     x, _, _ = trim_mod.newton(params)
     return trim_mod.with_trim(params, x)

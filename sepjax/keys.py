@@ -55,7 +55,7 @@ def require_x64() -> None:
     """One-line ValueError unless JAX's 64-bit mode is on."""
     import jax
 
-    if not jax.config.jax_enable_x64:
+    if not jax.config.read("jax_enable_x64"):
         raise ValueError(X64_MESSAGE)
 
 

@@ -11,11 +11,14 @@ q̇  = (xd_u, yd_u, w1, xd_s, yd_s, w2): their rates [m/s, rad/s].
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax.numpy as jnp
 
 from sepjax import geometry as geo
+
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
 N_STATE = 12
 
@@ -76,7 +79,7 @@ def state(q: Pose, qd: Rates):
     return jnp.stack([*q, *qd], axis=-1)
 
 
-def sub_centroid_b(q, params):
+def sub_centroid_b(q, params: Params):
     """Sub-vehicle centroid relative to o_B in B: (x_la − y_s, y_la + x_s) [m]."""
     p = pose(q)
     return jnp.stack([params.tube.x - p.y_s, params.tube.y + p.x_s])
@@ -87,14 +90,14 @@ def uuv_velocity_b(q, qd):
     return geo.a_to_b(qd[:2], pose(q).eta1)
 
 
-def sub_velocity_b(q, qd, params):
+def sub_velocity_b(q, qd, params: Params):
     """Absolute sub-vehicle centroid velocity in B components [m/s]."""
     c = sub_centroid_b(q, params)
     r = rates(qd)
     return uuv_velocity_b(q, qd) + r.w1 * jnp.stack([-c[1], c[0]]) + jnp.stack([-r.yd_s, r.xd_s])
 
 
-def absolute_kinematics(y, params):
+def absolute_kinematics(y, params: Params):
     """Both centroids' positions and velocities in A, and both absolute angular rates.
 
     Returns (r_u, v_u, r_s, v_s, omega_u, omega_s); lengths in m, rates in rad/s.
@@ -107,7 +110,7 @@ def absolute_kinematics(y, params):
     return r_u, v_u, r_s, v_s, r.w1, r.w1 + r.w2
 
 
-def momentum(y, params):
+def momentum(y, params: Params):
     """Total linear momentum in A [kg m/s] (2,) and angular momentum about the
     origin of A [kg m²/s], for checking conservation."""
     m_u, m_s = params.uuv.mass, params.sub.mass

@@ -7,13 +7,16 @@ unbatched ``Metrics`` into the ``summary.json`` dictionary.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
 from sepjax import geometry as geo
 from sepjax import kinematics as kin
+
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
 NAN = jnp.nan
 SIDES = ("left", "right")
@@ -125,7 +128,7 @@ def vibration_filter(trend, force, gain):
     return jnp.stack([x1, x2]), r - x2
 
 
-def init(params, y0) -> Acc:
+def init(params: Params, y0) -> Acc:
     n = params.gaskets.max_count
     z = jnp.zeros(())
     nan = jnp.full((), NAN)
@@ -161,7 +164,7 @@ def init(params, y0) -> Acc:
     return Acc(m, nan, nan, nan, z - jnp.inf, z - jnp.inf, jnp.zeros((2, 2)), jnp.zeros(2))
 
 
-def body_gap(x_s, y_s, eta2, params, *, left: bool):
+def body_gap(x_s, y_s, eta2, params: Params, *, left: bool):
     """Smallest wall gap of one side of the body inside the tube, and its station [m]."""
     s, length = params.sub, params.tube.length
     c2, t2 = jnp.cos(eta2), jnp.tan(eta2)
@@ -184,7 +187,7 @@ def stage_label(switches):
     return jnp.where(switches.locked, 1, jnp.where(switches.latched, 3, 2))
 
 
-def update(acc: Acc, t, y, switches, latched_before, aux, params, temperature) -> Acc:
+def update(acc: Acc, t, y, switches, latched_before, aux, params: Params, temperature) -> Acc:
     """Fold the state at the start of one RK4 step into the accumulators."""
     m = acc.m
     s, tube, g = params.sub, params.tube, params.gaskets
@@ -335,7 +338,7 @@ def _opt(x, scale=1.0):
     return None if not np.isfinite(x) else x * scale
 
 
-def strikes(m: Metrics, params) -> list[dict]:
+def strikes(m: Metrics, params: Params) -> list[dict]:
     """The safety findings of one run, each with its time and place."""
     out = []
     if np.isfinite(m.wall_time):
@@ -416,7 +419,7 @@ def relative_difference(smooth, hard) -> float | None:
     return (smooth - hard) / abs(hard)
 
 
-def summary(m: Metrics, params) -> dict:
+def summary(m: Metrics, params: Params) -> dict:
     """The §9 metrics as summary.json keys (mm, deg, N, s, m/s); n real gaskets only.
 
     ``valid`` is true only for a separation without strikes (``status`` "ok").

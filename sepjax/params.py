@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.core import Tracer
 
-from sepjax._pytree import pytree_dataclass
+from sepjax._pytree import Tree, pytree_dataclass
 from sepjax.derived import DERIVED, derive, get_key
 from sepjax.keys import (
     BOOL,
@@ -36,26 +38,30 @@ from sepjax.keys import (
 )
 from sepjax.stability import RK4_LIMIT, stiffest_contact
 
+if TYPE_CHECKING:
+    from sepjax.hydro import CnTable
+
 CONTACT_MODES = ("smooth", "hard")
 CALIBRATED = "calibrated (`sepjax calibrate calibration/paper.toml`)"
 
 
 def _is_concrete(v) -> bool:
-    return not any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(v))
+    return not any(isinstance(x, Tracer) for x in jax.tree_util.tree_leaves(v))
 
 
 def _f64(v):
     return np.asarray(v, dtype=np.float64) if _is_concrete(v) else v
 
 
-class _Leaves:
+class _Leaves(Tree):
     """Converts every data field to a float64 array and validates concrete values:
     the declared ranges (``keys.validate_fields``), then the class's own ``checks``."""
 
     SECTION = ""
 
     def __post_init__(self):
-        static = {f.name for f in dataclasses.fields(self) if f.metadata.get("static")}
+        fields = dataclasses.fields(self)  # pyright: ignore[reportArgumentType] (subclasses are)
+        static = {f.name for f in fields if f.metadata.get("static")}
         for name, v in vars(self).items():
             if name in static:
                 continue
@@ -107,7 +113,7 @@ class UUV(_Leaves):
     inertia: float = key(
         9497.4, "kg m^2", range=POSITIVE, doc="pitch inertia", source="paper, Table 2", symbol="J_u"
     )
-    volume: float | None = key(
+    volume: float = key(  # None: derived at construction (sepjax.derived)
         None,
         "m^3",
         range=NONNEGATIVE,
@@ -281,7 +287,7 @@ class Sub(_Leaves):
         source="assumed (the paper states no fins)",
         symbol="C_Lα,f",
     )
-    cn_table: object = key(None, kind=PATH, config=False, doc="a hydro.CnTable, or None")
+    cn_table: CnTable | None = key(None, kind=PATH, config=False, doc="a hydro.CnTable, or None")
     added_mass: bool = key(
         True,
         kind=BOOL,
@@ -335,7 +341,7 @@ class Tube(_Leaves):
         source="assumed: sub.radius + 20 mm",
         symbol="R_la",
     )
-    length: float | None = key(
+    length: float = key(  # None: derived at construction (sepjax.derived)
         None,
         "m",
         range=POSITIVE,
@@ -442,7 +448,7 @@ class Gaskets(_Leaves):
         source="assumed",
         symbol="x_1",
     )
-    spacing: float | None = key(
+    spacing: float = key(  # None: derived at construction (sepjax.derived)
         None,
         "m",
         range=POSITIVE,
@@ -462,7 +468,7 @@ class Gaskets(_Leaves):
     count_width: float = key(
         0.25, range=POSITIVE, config=False, doc="width of the relaxed count's slot weights"
     )
-    max_count: int | None = key(
+    max_count: int = key(  # None: ⌈count⌉, set at construction
         None,
         kind=INT,
         static=True,
@@ -566,7 +572,7 @@ class Launch(_Leaves):
         "the knots `times`, `forces`; MODEL.md §4.4)",
         source="paper, Table 2 (constant)",
     )
-    times: tuple | None = key(
+    times: np.ndarray | None = key(
         None,
         "s",
         kind=LIST,
@@ -576,7 +582,7 @@ class Launch(_Leaves):
         source="—",
         symbol="t_j",
     )
-    forces: tuple | None = key(
+    forces: np.ndarray | None = key(
         None,
         "N",
         kind=LIST,
@@ -654,22 +660,28 @@ class Launch(_Leaves):
                 f"> launch.times[{i}] = {t[i]:g} s (knot times increase)",
             )
 
+    def knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """(times, forces) of a piecewise profile."""
+        if self.times is None or self.forces is None:
+            raise ValueError(f"launch.profile = {self.profile!r} has no knots")
+        return self.times, self.forces
+
     @property
     def push(self):
         """The push's length [s]: the last knot's time, or ``duration``."""
-        return self.times[-1] if self.profile == "piecewise" else self.duration
+        return self.knots()[0][-1] if self.profile == "piecewise" else self.duration
 
     @property
     def impulse(self):
         """∫ f dt over the push [N s]."""
         if self.profile == "piecewise":
-            return impulse_of(self.times, self.forces)
+            return impulse_of(*self.knots())
         return self.force * self.duration
 
     def thrust_at(self, s):
         """The thrust [N] at ``s`` [s] after t_0 (inside the push)."""
         if self.profile == "piecewise":
-            return jnp.interp(s, self.times, self.forces)
+            return jnp.interp(s, *self.knots())
         return self.force
 
 
@@ -775,7 +787,7 @@ SECTIONS = {c.SECTION: c for c in (Env, UUV, Sub, Tube, Gaskets, Launch, Sim)}
 
 
 @pytree_dataclass
-class Params:
+class Params(Tree):
     """Everything one separation needs. Cross-section checks run here."""
 
     env: Env = dataclasses.field(default_factory=Env)
@@ -855,7 +867,7 @@ class Params:
             f"< sim.duration = {self.sim.duration:g} s",
         )
         if self.launch.profile == "piecewise":
-            last = len(self.launch.times) - 1
+            last = len(self.launch.knots()[0]) - 1
             check(
                 f"launch.times[{last}]",
                 self.launch.duration,

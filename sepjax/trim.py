@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import copy
 import functools
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -20,6 +20,9 @@ from sepjax.integrate import initial_state
 from sepjax.kinematics import positions, velocities
 from sepjax.params import Sim
 
+if TYPE_CHECKING:
+    from sepjax.params import Params
+
 
 class Trim(NamedTuple):
     thrust: jnp.ndarray  # T [N]
@@ -29,13 +32,13 @@ class Trim(NamedTuple):
     iterations: jnp.ndarray
 
 
-def with_trim(params, x):
+def with_trim(params: Params, x):
     """``params`` with (thrust, elevator_moment, alpha) = x."""
     uuv = params.uuv.replace(thrust=x[0], elevator_moment=x[1], alpha=x[2])
     return params.replace(uuv=uuv)
 
 
-def stage1_residual(x, params):
+def stage1_residual(x, params: Params):
     """Stage-1 accelerations (ẍ_u, ÿ_u, η̈1) at t = 0 for trim unknowns x = (T, M_δe, α0).
 
     The locked vector field's values, from the composite-body equations alone:
@@ -48,7 +51,7 @@ def stage1_residual(x, params):
 
 
 @jax.jit
-def newton(params, tol=1e-12, max_iter=50):
+def newton(params: Params, tol=1e-12, max_iter=50):
     """Newton's method for x = (T, M_δe, α0); traceable.
 
     Returns (x, max |residual|, iterations). Its derivative with respect to
@@ -59,7 +62,7 @@ def newton(params, tol=1e-12, max_iter=50):
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(1, 2))
-def _newton(params, tol, max_iter):
+def _newton(params: Params, tol, max_iter):
     jac = jax.jacfwd(stage1_residual)
 
     def cond(state):
@@ -89,7 +92,7 @@ def _newton_jvp(tol, max_iter, primals, tangents):
 _SIM = Sim()
 
 
-def _shared_sim(params):
+def _shared_sim(params: Params):
     """``params`` with the default ``Sim``: stage 1 does not read the integration
     settings, and their static fields (step count, contact mode) would otherwise
     compile a new trim solver for every run length."""
@@ -98,7 +101,7 @@ def _shared_sim(params):
     return shared
 
 
-def solve(params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
+def solve(params: Params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
     """Trim the UUV at ``params.uuv.speed`` and ``params.uuv.pitch``.
 
     Raises ``ValueError`` naming the residual when Newton does not converge.
@@ -114,7 +117,7 @@ def solve(params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
     return Trim(x[0], x[1], x[2], res, it)
 
 
-def apply(params):
+def apply(params: Params):
     """``params`` trimmed, and the Trim."""
     t = solve(params)
     return with_trim(params, jnp.stack([t.thrust, t.elevator_moment, t.alpha])), t

@@ -22,6 +22,7 @@ A normal may be truncated to ``[low, high]`` (redrawn until inside).
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING, NoReturn
 
 import jax
 import jax.numpy as jnp
@@ -32,6 +33,9 @@ from sepjax.config import KEYS, ConfigError
 from sepjax.derived import DERIVED
 from sepjax.keypath import KeyPath
 from sepjax.keys import NUM
+
+if TYPE_CHECKING:
+    from sepjax.params import Params
 
 KINDS = ("uniform", "normal", "relative_uniform", "relative_normal")
 PER_GASKET = ("gaskets.stiffness",)
@@ -95,7 +99,7 @@ def flatten(table: dict, prefix: str = "") -> dict:
     return out
 
 
-def _bad(where, what):
+def _bad(where: str, what: str) -> NoReturn:
     raise ConfigError(f"{where}: {what}")
 
 
@@ -126,9 +130,9 @@ def parse(table: dict) -> Uncertainty:
         form = "kind:a:b with kind in " + ", ".join(KINDS) + " (normals: kind:mean:std[:low:high])"
         if not isinstance(spec, str) or spec.count(":") not in (2, 4):
             _bad(where, f"{spec!r} must be a string {form}")
-        kind, *nums = spec.split(":")
+        kind, *texts = spec.split(":")
         try:
-            nums = [float(x) for x in nums]
+            nums = [float(x) for x in texts]
         except ValueError:
             _bad(where, f"{spec!r}: the numbers of {form}")
         if kind not in KINDS:
@@ -164,7 +168,7 @@ def draw(unc: Uncertainty, max_count: int, samples: int | None = None, seed: int
     return out
 
 
-def apply(params, unc: Uncertainty, row: dict, derived, retrim: bool):
+def apply(params: Params, unc: Uncertainty, row: dict, derived, retrim: bool):
     """``params`` under one condition ``row`` {key: value} (traceable): set or scale each
     key, derive the derived defaults again, re-solve the trim where the config trims."""
     return apply_keys(params, signature(unc), row, derived, retrim)
@@ -176,7 +180,7 @@ def signature(unc: Uncertainty) -> tuple:
     return tuple((d.path, d.relative) for d in unc.distributions)
 
 
-def apply_keys(params, sig: tuple, row: dict, derived, retrim: bool):
+def apply_keys(params: Params, sig: tuple, row: dict, derived, retrim: bool):
     """``apply`` by ``signature``."""
     for path, relative in sig:
         v = row[str(path)]
@@ -185,7 +189,7 @@ def apply_keys(params, sig: tuple, row: dict, derived, retrim: bool):
     return keypath.retrim(params) if retrim else params
 
 
-def batched(params, unc: Uncertainty, rows: dict, derived, retrim: bool):
+def batched(params: Params, unc: Uncertainty, rows: dict, derived, retrim: bool):
     """``params`` under every condition of ``rows`` (each value with a leading axis M)."""
     rows = {k: jnp.asarray(v) for k, v in rows.items()}
     return jax.vmap(lambda r: apply(params, unc, r, derived, retrim))(rows)

@@ -77,4 +77,4 @@ def small_loops_active() -> bool:
         return jax.lax.fori_loop(0, 3, lambda i, y: jnp.sin(y) * 1.5, x)
 
     text = jax.jit(loop).lower(jnp.zeros(1000, jnp.float32)).compile().as_text()
-    return 'xla_cpu_small_call="true"' in text
+    return 'xla_cpu_small_call="true"' in (text or "")
