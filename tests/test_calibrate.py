@@ -78,12 +78,14 @@ def test_recovers_two_parameters_from_targets_it_generated(tmp_path):
     cfg = Config.load(None, list(SHORT))
     spec = cal.load(path)
     assert len(spec.cases) == 2  # the constraint's cases are the targets' cases
-    result = cal.fit(cfg, spec, progress=False, block=4)
+    fitted = cal.run(cfg, spec, progress=False, block=4)
+    result = fitted.record
     for key, want in TRUE.items():  # the hard finish reached them to 1e-14 here
         assert result["params"][key] == pytest.approx(want, rel=1e-3), result["params"]
     assert result["constraints"][0]["holds_hard"]
     out = tmp_path / "out"
-    cal.write(out, cfg, spec, result, plots=True)
+    cal.write(out, cfg, spec, fitted, plots=True)
+    assert cal.report(fitted, out).endswith(f"wrote {out}/ (fit.json, calibrated.toml, fit.png)")
     fit = json.loads((out / "fit.json").read_text())
     assert set(fit["params"]) == set(TRUE) and np.isfinite(fit["jacobian_condition_number"])
     assert (out / "fit.png").stat().st_size > 0
@@ -124,7 +126,8 @@ def test_the_hard_finish_recovers_hard_mode_truth_a_smooth_fit_misses(tmp_path):
         text += ["[[target]]", f'metric = "{metric}"', f"value = {v!r}", f"sigma = {0.01 * v!r}"]
     path = tmp_path / "targets.toml"
     path.write_text("\n".join(text) + "\n")
-    result = cal.fit(Config.load(None, list(SHORT)), cal.load(path), progress=False, block=4)
+    result = cal.run(Config.load(None, list(SHORT)), cal.load(path), progress=False, block=4)
+    result = result.record
     for key, want in FIRST_PRELOAD.items():
         assert result["params"][key] == pytest.approx(want, rel=1e-2), result["params"]
     ph = result["phases"]

@@ -60,7 +60,7 @@ from sepjax.config import (
 from sepjax.derived import DERIVED, derive
 from sepjax.integrate import rollout
 from sepjax.keypath import KeyPath
-from sepjax.params import common_slots
+from sepjax.params import Params, common_slots
 
 SCALARS = mx.SCALAR_OF
 TRIM_METRICS = {"thrust": "trim_thrust_N", "elevator_moment": "trim_elevator_moment_Nm"}
@@ -518,11 +518,25 @@ class Problem:
         return self.low + self.span * np.asarray(u)
 
 
-_T0 = [time.perf_counter()]
+def _logger(progress: bool):
+    """Progress lines on stderr, stamped with the seconds since this call; or silence."""
+    if not progress:
+        return lambda msg: None
+    t0 = time.perf_counter()
+
+    def log(msg: str) -> None:
+        print(f"calibrate [{time.perf_counter() - t0:6.1f} s]: {msg}", file=sys.stderr, flush=True)
+
+    return log
 
 
-def _log(msg):
-    print(f"calibrate [{time.perf_counter() - _T0[0]:6.1f} s]: {msg}", file=sys.stderr, flush=True)
+@dataclasses.dataclass(frozen=True)
+class Calibration:
+    """A finished fit: ``record`` is fit.json's contents; ``params`` the fitted Params
+    (the full run, hard contact), from which calibrated.toml is written."""
+
+    record: dict
+    params: Params
 
 
 def screen_points(spec: Spec):
@@ -599,12 +613,12 @@ def hard_finish(u0, r0, hard_residual, smooth_residual_and_jacobian, max_nfev: i
     return u, c, history
 
 
-def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
-    """Screen, refine and verify; returns the fit.json dictionary."""
+def run(cfg: Config, spec: Spec, *, progress: bool = True, block: int = 16) -> Calibration:
+    """Screen, refine, finish in hard contact and verify on the full run."""
     from scipy.optimize import least_squares
 
-    log = _log if progress else (lambda msg: None)
-    t_start = _T0[0] = time.perf_counter()
+    log = _logger(progress)
+    t_start = time.perf_counter()
     problems: dict = {}
 
     def problem(search, contact):
@@ -785,8 +799,7 @@ def fit(cfg: Config, spec: Spec, *, progress=True, block=16) -> dict:
         },
         "seconds": time.perf_counter() - t_start,
     }
-    result["_fitted_params"] = fitted
-    return result
+    return Calibration(result, fitted)
 
 
 def calibrated_values(cfg: Config, spec: Spec, fitted) -> dict:
@@ -815,22 +828,39 @@ def calibrated_values(cfg: Config, spec: Spec, fitted) -> dict:
     return tree
 
 
-def write(out: Path, cfg: Config, spec: Spec, result: dict, *, plots=True) -> None:
+def write(out: Path, cfg: Config, spec: Spec, c: Calibration, *, plots: bool = True) -> None:
+    """fit.json, calibrated.toml and (``plots``) fit.png in ``out``."""
     import tomli_w
 
     from sepjax.output.files import write_text
 
     out.mkdir(parents=True, exist_ok=True)
-    fitted = result.pop("_fitted_params")
-    write_text(out / "fit.json", json.dumps(result, indent=2) + "\n")
+    write_text(out / "fit.json", json.dumps(c.record, indent=2) + "\n")
     header = "# sepjax calibrate: the config with the fitted parameters (see fit.json)\n"
     write_text(
-        out / "calibrated.toml", header + tomli_w.dumps(calibrated_values(cfg, spec, fitted))
+        out / "calibrated.toml", header + tomli_w.dumps(calibrated_values(cfg, spec, c.params))
     )
     if plots:
         from sepjax.output import plots as pl
 
-        pl.calibration(out / "fit.png", result)
+        pl.calibration(out / "fit.png", c.record)
+
+
+def report(c: Calibration, out: Path) -> str:
+    """The console lines of a written fit: each target and constraint in hard contact."""
+    r = c.record
+    lines = [
+        f"  {t['metric']:<26s} {t['set']}: target {t['value']:.4g}, fit {t['hard']:.4g} (hard)"
+        for t in r["targets"]
+    ]
+    for k in r["constraints"]:
+        g, t = (" ".join(str(v) for v in side.values()) for side in (k["greater"], k["than"]))
+        lines.append(f"  {g} > {t}: {'holds' if k['holds_hard'] else 'does not hold'}")
+    lines.append("  " + ", ".join(f"{k} = {v:.5g}" for k, v in r["params"].items()))
+    if r["active_bounds"]:
+        lines.append(f"  at a bound: {', '.join(r['active_bounds'])}")
+    lines.append(f"wrote {out}/ (fit.json, calibrated.toml, fit.png)")
+    return "\n".join(lines)
 
 
 def add_parser(sub) -> None:
@@ -853,17 +883,7 @@ def command(args: argparse.Namespace) -> int:
     cfg = Config.load(args.config, args.overrides)
     case_params(cfg, spec, search=False, contact="hard")  # bad input fails here
     out = out_dir(args.out, args.force)
-    result = fit(cfg, spec)
-    write(out, cfg, spec, result, plots=not args.no_plots)
-    for t in result["targets"]:
-        print(
-            f"  {t['metric']:<26s} {t['set']}: target {t['value']:.4g}, fit {t['hard']:.4g} (hard)"
-        )
-    for c in result["constraints"]:
-        g, t = (" ".join(str(v) for v in side.values()) for side in (c["greater"], c["than"]))
-        print(f"  {g} > {t}: {'holds' if c['holds_hard'] else 'does not hold'}")
-    print("  " + ", ".join(f"{k} = {v:.5g}" for k, v in result["params"].items()))
-    if result["active_bounds"]:
-        print(f"  at a bound: {', '.join(result['active_bounds'])}")
-    print(f"wrote {out}/ (fit.json, calibrated.toml, fit.png)")
+    c = run(cfg, spec)
+    write(out, cfg, spec, c, plots=not args.no_plots)
+    print(report(c, out))
     return 0
