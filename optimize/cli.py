@@ -290,6 +290,7 @@ def _evaluate(a) -> int:
 
 def _settings(a, weights, refs, steps) -> dict:
     return {
+        "format": store.RUN_FORMAT,
         "weights": [float(w) for w in weights],
         "pareto": a.pareto is not None,
         "screen": a.screen,
@@ -311,8 +312,10 @@ def _start(a, write: bool):
             raise ConfigError(f"--resume {out}: no run.json and checkpoint.npz there")
         s = store.read_json(out / "run.json")
         base, _ = prepare(Config.load(out / "config.toml"))
-        if len(s["refs"]) != 7:
-            raise ConfigError(f"--resume {out}: written by an older optimiser; start a new run")
+        try:
+            store.check_run_format(s, out)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         table = DesignTable.read(s.get("design"))
         setup, _ = loop.prepare(base, s["weights"], refs=s["refs"], table=table)
         pw = s["weights"] if s["pareto"] else None
@@ -834,6 +837,10 @@ def _graded(a) -> int:
     if a.resume is not None:
         out = a.resume
         s = store.read_json(out / "run.json")
+        try:
+            store.check_run_format(s, out)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         cfg = Config.load(out / "config.toml")
         if a.steps is not None and a.steps != s["steps"]:
             s["steps"] = a.steps  # the schedule's length from now on, for a later resume too
@@ -841,6 +848,7 @@ def _graded(a) -> int:
     else:
         cfg = Config.load(a.config, a.overrides)
         s = {
+            "format": store.RUN_FORMAT,
             "layout": "graded",
             "gaskets": a.layout,
             "launch": a.launch,

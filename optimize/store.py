@@ -22,6 +22,30 @@ import tomli_w
 from optimize.loop import HISTORY_COLUMNS, State
 from sepjax.output.files import atomic_write, write_text
 
+# run.json's layout; --resume refuses a folder written in another. A run.json from
+# before the key existed is format 1 where it holds the seven baselines of today's
+# uniform runs (graded runs have not changed since).
+RUN_FORMAT = 1
+
+
+def run_format(settings: dict) -> int:
+    """The format of a run.json's ``settings``."""
+    if "format" in settings:
+        return int(settings["format"])
+    if settings.get("layout") == "graded" or len(settings.get("refs", ())) == 7:
+        return 1
+    return 0
+
+
+def check_run_format(settings: dict, out: Path) -> None:
+    """ValueError, in one line, unless ``settings`` (run.json in ``out``) is this format."""
+    found = run_format(settings)
+    if found != RUN_FORMAT:
+        raise ValueError(
+            f"--resume {out}: run.json is format {found}, this optimiser reads format "
+            f"{RUN_FORMAT}; start a new run"
+        )
+
 
 def read_json(path: Path):
     return json.loads(Path(path).read_text())

@@ -100,3 +100,15 @@ def test_a_graded_checkpoint_restores_the_progress(tmp_path):
     )
     with pytest.raises(ValueError, match="not a graded run's checkpoint"):
         graded.load_checkpoint(tmp_path)
+
+
+def test_run_json_carries_its_format_and_resume_refuses_another(tmp_path):
+    assert store.run_format({"format": store.RUN_FORMAT}) == store.RUN_FORMAT
+    assert store.run_format({"refs": [1.0] * 7}) == 1  # written before the key existed
+    assert store.run_format({"layout": "graded"}) == 1
+    assert store.run_format({"refs": [1.0] * 5}) == 0  # an older optimiser's
+    store.check_run_format({"format": store.RUN_FORMAT}, tmp_path)
+    with pytest.raises(ValueError, match=r"run.json is format 0, this optimiser reads format 1"):
+        store.check_run_format({"refs": [1.0] * 5}, tmp_path)
+    with pytest.raises(ValueError, match="format 2"):
+        store.check_run_format({"format": 2}, tmp_path)
