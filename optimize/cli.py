@@ -17,6 +17,11 @@ mean or the CVaR of J over M sampled conditions, and both designs are scored
 in hard mode on a fresh sample of 256 conditions (result.json). With --layout
 graded, the graded run's every J is the measure over the M conditions and every
 [design] limit holds in each of them (MODEL.md §13).
+
+Size (about 1000 lines): the parser and the run kinds it starts (uniform, Pareto,
+robust, graded over a range of counts, --evaluate), each reading its flags, checking
+them and writing its report; their domain logic lives in loop, graded, robust and
+store. Splitting it per run kind is open (issue 30).
 """
 
 from __future__ import annotations

@@ -16,6 +16,10 @@ checkpointed rollout; Adam steps the design. Every iterate is scored again in
 hard contact, and the best hard-feasible one is kept; the result is verified
 in hard contact on the full run. A design that violates a constraint there is
 never returned.
+
+Size (about 1200 lines): the graded search, the shaped launch, the catalogue
+rounding, the robust conditions and the result record share one Adam loop, its
+checkpoint and its hard-mode scoring; each part is a section below.
 """
 
 from __future__ import annotations

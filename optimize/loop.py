@@ -9,6 +9,9 @@ forward-mode gradient in (k_e, Δl) and applies the Adam update; with a batch of
 weights (the Pareto front) the same step is vmapped, so K optimisations run as
 one program. ``candidates`` and ``polish`` finish in hard mode, so the design
 reported is always a hard-mode evaluation of an integer design.
+
+Size (about 450 lines): the screen, the step, the candidates, the polish and the
+verification are one pipeline over one ``Setup``.
 """
 
 from __future__ import annotations

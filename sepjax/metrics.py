@@ -3,6 +3,9 @@
 ``init``/``update`` run inside the scan; ``Metrics`` is the result pytree
 (float64 arrays, NaN where a quantity never occurred); ``summary`` turns one
 unbatched ``Metrics`` into the ``summary.json`` dictionary.
+
+Size (about 450 lines): the accumulators run inside the scan and ``summary``
+reads every one of them, so both stay beside the ``Metrics`` fields.
 """
 
 from __future__ import annotations

@@ -4,6 +4,10 @@ Each field is named after its config key (``section.key``); validation runs
 at construction, outside jit, and raises one-line ``ValueError``s that name
 the key and the allowed range. Modes and array sizes are static fields, every
 other number is a float64 leaf, so one compiled rollout serves all values.
+
+Size (about 900 lines): it is the declarations, seven sections of about 90 keys,
+each declared once with its unit, range, meaning, source and symbol, and the
+checks that need more than one key beside the fields they check.
 """
 
 from __future__ import annotations

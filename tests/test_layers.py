@@ -192,3 +192,18 @@ def test_no_private_name_is_used_outside_its_module():
     _, private = graph()
     private += outside_uses()
     assert [p for p in private if not p.endswith(NAMEDTUPLE_API)] == []
+
+
+LONG_MODULE = 420  # lines; "about 400" in the house rules
+
+
+def test_a_long_module_says_why_in_its_docstring():
+    """A module past LONG_MODULE lines states its reason in a "Size (...)" paragraph."""
+    silent = []
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            text = path.read_text()
+            doc = ast.get_docstring(ast.parse(text)) or ""
+            if text.count("\n") > LONG_MODULE and "Size (" not in doc:
+                silent.append(f"{path.relative_to(ROOT)} ({text.count(chr(10))} lines)")
+    assert silent == []

@@ -25,6 +25,9 @@ on it (MODEL.md §2: tube length, gasket spacing, UUV volume) are derived
 again, ``tie`` keys follow it, and the trim is re-solved with ``hold``
 keeping Table 2's thrust and elevator moment through ``uuv.cd[0]`` and
 ``uuv.cm[0]`` (``hold_trim``).
+
+Size (about 900 lines): the targets file's parser and the fit's phases share the
+``Spec`` and ``Problem`` types; each phase is a function of its own below.
 """
 
 from __future__ import annotations
