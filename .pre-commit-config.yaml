@@ -9,7 +9,7 @@ repos:
     hooks:
       - id: pyright
         name: pyright (basic mode, the physics core; pinned in the test extra)
-        entry: pyright
+        entry: pyright -p .
         language: system
         types: [python]
         pass_filenames: false

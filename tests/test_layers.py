@@ -21,7 +21,7 @@ MAY_IMPORT = {
 def layer(module: str) -> str:
     if module.startswith("sepjax.commands") or module.endswith(".__main__"):
         return COMMAND
-    if module == "optimize.cli":
+    if module == "optimize.cli" or module.startswith("optimize.cli."):
         return COMMAND
     if module.startswith("sepjax.output") or module == "optimize.plots":
         return OUTPUT
