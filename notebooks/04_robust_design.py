@@ -42,8 +42,8 @@ from sepjax.config import Config
 
 cfg = Config.load(None, SHORT)
 sens = sensitivity.run(cfg)
-print(f"{len(sens['parameters'])} keys, {len(sens['metrics'])} metrics, "
-      f"{sens['seconds']:.1f} s (compile included)")
+print(f"{len(sens.record['parameters'])} keys, {len(sens.record['metrics'])} metrics, "
+      f"{sens.record['seconds']:.1f} s (compile included)")
 
 fig, axes = plt.subplots(1, 2, figsize=(11, 4))
 for ax, m in zip(axes, ["pitch_sub_deg", "peak_load_N"]):
@@ -53,7 +53,7 @@ for ax, m in zip(axes, ["pitch_sub_deg", "peak_load_N"]):
     ax.set_yticks(range(len(top)), [k for k, _ in top], fontsize=8)
     ax.invert_yaxis()
     ax.axvline(0, color="k", lw=0.8)
-    ax.set_title(f"{sens['metrics'][m]['label']}: elasticities", fontsize=10)
+    ax.set_title(f"{sens.record['metrics'][m]['label']}: elasticities", fontsize=10)
 fig.tight_layout()
 for m in ["pitch_sub_deg", "peak_load_N"]:
     k, e = sensitivity.top(sens, m, 1)[0]

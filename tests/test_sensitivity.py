@@ -45,7 +45,7 @@ def test_every_derivative_matches_central_differences_of_rebuilt_configs(result)
     """Central differences, or second-order one-sided ones for a key on the edge of its
     range (fin_area = 0): (4 f(p + h) − f(p + 2h) − 3 f(p)) / 2h."""
     cfg = Config.load(None, [*SHORT, 'sim.contact="smooth"'])
-    plist = result["_plist"]
+    plist = result.parameters
     steps = [1e-6 * (abs(p.value) if p.value != 0 else 1.0) for p in plist]
     central = [_inside(p, p.value - h) for p, h in zip(plist, steps)]
     offsets = [(1, -1) if c else (1, 2) for c in central]
@@ -60,7 +60,9 @@ def test_every_derivative_matches_central_differences_of_rebuilt_configs(result)
     f0, a, b = values[:, :1], values[:, 1::2], values[:, 2::2]
     h = np.array(steps)
     fd = np.where(central, (a - b) / (2 * h), (4 * a - b - 3 * f0) / (2 * h))
-    ad = np.array([[result["derivative"][k][str(p.path)] for p in plist] for k in mx.SCALARS])
+    ad = np.array(
+        [[result.record["derivative"][k][str(p.path)] for p in plist] for k in mx.SCALARS]
+    )
     # Each derivative within 1e-3 of its own size, or of the row's largest term
     # (a change of one unit range of every key) where the derivative itself is ~0.
     span = np.array([abs(p.value) if p.value != 0 else 1.0 for p in plist])
@@ -73,7 +75,7 @@ def test_every_derivative_matches_central_differences_of_rebuilt_configs(result)
 
 @pytest.mark.slow
 def test_keys_derived_and_trimmed_are_covered(result):
-    p = result["parameters"]
+    p = result.record["parameters"]
     assert p["tube.length"]["derived"] and p["gaskets.spacing"]["derived"]
     assert "uuv.thrust" not in p and "sim.dt" not in p  # trim outputs, numerics
     assert p["uuv.pitch"]["kind"] == sensitivity.PER_UNIT  # an angle: per degree
@@ -90,7 +92,7 @@ def test_derived_keys_are_ranked_apart_from_the_keys_a_user_sets(result):
             label.split("\n")[0] for label, _ in sensitivity.top(result, m, 1000, derived=True)
         ]
         assert not derived & set(set_keys) and set(apart) <= derived, m
-    p = result["parameters"]["tube.length"]
+    p = result.record["parameters"]["tube.length"]
     assert p["derived"] and p["derived_from"] == ["sub.tail_length", "sub.head_length"]
     assert sensitivity.top(result, "pitch_sub_deg", 3, derived=True)[0][0].startswith(
         "uuv.volume\n(derived from uuv.mass"
@@ -100,11 +102,13 @@ def test_derived_keys_are_ranked_apart_from_the_keys_a_user_sets(result):
 @pytest.mark.slow
 def test_elasticity_is_the_scaled_derivative(result):
     k, m = "gaskets.stiffness", "peak_load_N"
-    v, d = result["parameters"][k]["value"], result["derivative"][m][k]
-    assert result["elasticity"][m][k] == pytest.approx(d * v / result["metrics"][m]["value"])
+    v, d = result.record["parameters"][k]["value"], result.record["derivative"][m][k]
+    assert result.record["elasticity"][m][k] == pytest.approx(
+        d * v / result.record["metrics"][m]["value"]
+    )
     a = "uuv.pitch"
-    assert result["elasticity"][m][a] == pytest.approx(
-        result["derivative"][m][a] / result["metrics"][m]["value"]
+    assert result.record["elasticity"][m][a] == pytest.approx(
+        result.record["derivative"][m][a] / result.record["metrics"][m]["value"]
     )
 
 

@@ -166,9 +166,18 @@ def hard_values(params) -> np.ndarray:
     return np.array([float(mx.SCALAR_OF[k](m)) for k in mx.SCALARS])
 
 
-def run(cfg: Config) -> dict:
-    """The sensitivity.json dictionary of ``cfg``: smooth-mode values and derivatives,
-    each metric's hard-mode value beside its smooth one."""
+@dataclasses.dataclass(frozen=True)
+class Sensitivity:
+    """``record`` is sensitivity.json's contents; ``parameters`` the ``Parameter`` of
+    each key, in the record's order (their labels and kinds for tables and figures)."""
+
+    record: dict
+    parameters: tuple
+
+
+def run(cfg: Config) -> Sensitivity:
+    """Smooth-mode values and derivatives of ``cfg``'s metrics, each metric's hard-mode
+    value beside its smooth one."""
     t0 = time.perf_counter()
     plist, values, jac, status, params = jacobian(cfg)
     e = elasticities(plist, values, jac)
@@ -178,7 +187,7 @@ def run(cfg: Config) -> dict:
         v = float(v)
         return v if math.isfinite(v) else None
 
-    return {
+    record = {
         "contact": "smooth",
         "status": mx.STATUS[status],
         "metrics": {
@@ -210,29 +219,29 @@ def run(cfg: Config) -> dict:
             for i, k in enumerate(mx.SCALARS)
         },
         "seconds": time.perf_counter() - t0,
-        "_plist": plist,
     }
+    return Sensitivity(record, tuple(plist))
 
 
 def top(
-    result: dict, metric: str, n: int = 10, *, derived: bool = False
+    result: Sensitivity, metric: str, n: int = 10, *, derived: bool = False
 ) -> list[tuple[str, float]]:
     """The ``n`` keys of largest |elasticity| for ``metric``: (label, value), largest
     first; the keys a user sets, or with ``derived`` the derived defaults (each
     moves with the keys it derives from, so it is no design lever of its own)."""
-    labels = {str(p.path): p.label for p in result["_plist"] if p.derived == derived}
+    labels = {str(p.path): p.label for p in result.parameters if p.derived == derived}
     row = [
         (labels[k], v)
-        for k, v in result["elasticity"][metric].items()
+        for k, v in result.record["elasticity"][metric].items()
         if v is not None and k in labels
     ]
     return sorted(row, key=lambda kv: -abs(kv[1]))[:n]
 
 
-def smooth_hard_warnings(result: dict) -> list[str]:
+def smooth_hard_warnings(result: Sensitivity) -> list[str]:
     """One line per metric whose smooth value is more than metrics.SMOOTH_HARD_WARN from its hard one."""
     out = []
-    for k, info in result["metrics"].items():
+    for k, info in result.record["metrics"].items():
         r = info["smooth_vs_hard"]
         if r is not None and abs(r) > mx.SMOOTH_HARD_WARN:
             out.append(
@@ -273,7 +282,7 @@ def csv_text(result: dict) -> str:
     return buf.getvalue()
 
 
-def write(out, result: dict, *, plots: bool = True) -> list[str]:
+def write(out, result: Sensitivity, *, plots: bool = True) -> list[str]:
     """sensitivity.csv, sensitivity.json and one tornado_<metric>.png per metric."""
     from pathlib import Path
 
@@ -281,27 +290,22 @@ def write(out, result: dict, *, plots: bool = True) -> list[str]:
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "sensitivity.csv", csv_text(result))
-    write_json(out / "sensitivity.json", public(result))
+    write_text(out / "sensitivity.csv", csv_text(result.record))
+    write_json(out / "sensitivity.json", result.record)
     names = ["sensitivity.csv", "sensitivity.json"]
     if plots:
         from sepjax.output import plots as pl
 
-        for m in result["metrics"]:
+        for m in result.record["metrics"]:
             name = f"tornado_{m}.png"
             pl.tornado(
                 out / name,
                 top(result, m),
-                result["metrics"][m],
+                result.record["metrics"][m],
                 derived=top(result, m, derived=True),
             )
             names.append(name)
     return names
-
-
-def public(result: dict) -> dict:
-    """``result`` without its private entries (for JSON)."""
-    return {k: v for k, v in result.items() if not k.startswith("_")}
 
 
 def add_parser(sub) -> None:
@@ -329,7 +333,7 @@ def command(args: argparse.Namespace) -> int:
     r = run(cfg)
     write(out, r, plots=not args.no_plots)
     if args.json:
-        print(json.dumps(public(r)))
+        print(json.dumps(r.record))
     else:
         print(
             "elasticities in smooth contact, the three largest of the keys you set "
@@ -340,10 +344,10 @@ def command(args: argparse.Namespace) -> int:
             print(f"  {m:<22s} {best}")
     for line in smooth_hard_warnings(r):
         print(f"sepjax: warning: {line}", file=sys.stderr)
-    if r["status"] != "ok":
+    if r.record["status"] != "ok":
         print(
             f"sepjax: warning: the smooth-mode run is not a valid separation (status "
-            f"{r['status']}); its derivatives describe a failed launch",
+            f"{r.record['status']}); its derivatives describe a failed launch",
             file=sys.stderr,
         )
     print(
