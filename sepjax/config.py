@@ -189,7 +189,7 @@ class Config:
 
     @property
     def derived_keys(self) -> tuple[str, ...]:
-        """The derived keys (params.DERIVED) this config leaves to be derived, in order."""
+        """The derived keys (derived.DERIVED) this config leaves to be derived, in order."""
         return tuple(k for k in DERIVED if self.get(*k.split(".")) is None)
 
     @property

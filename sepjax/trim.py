@@ -7,7 +7,6 @@ attack α0 [rad] at the given speed U0 and pitch η10.
 
 from __future__ import annotations
 
-import copy
 import functools
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -15,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from sepjax._pytree import rebuilt
 from sepjax.dynamics import stage1_accelerations, uuv_external
 from sepjax.integrate import initial_state
 from sepjax.kinematics import positions, velocities
@@ -96,9 +96,7 @@ def _shared_sim(params: Params):
     """``params`` with the default ``Sim``: stage 1 does not read the integration
     settings, and their static fields (step count, contact mode) would otherwise
     compile a new trim solver for every run length."""
-    shared = copy.copy(params)
-    object.__setattr__(shared, "sim", _SIM)  # Params' checks would pair it with launch.time
-    return shared
+    return rebuilt(params, sim=_SIM)  # not re-validated: Params pairs sim with launch.time
 
 
 def solve(params: Params, tol: float = 1e-12, max_iter: int = 50) -> Trim:

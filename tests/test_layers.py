@@ -43,7 +43,10 @@ def type_only(tree) -> set[int]:
     """ids of the nodes under ``if TYPE_CHECKING:``: imports for annotations, never run."""
     out = set()
     for node in ast.walk(tree):
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+        if isinstance(node, ast.If) and ast.unparse(node.test) in (
+            "TYPE_CHECKING",
+            "typing.TYPE_CHECKING",
+        ):
             out |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
     return out
 

@@ -17,7 +17,6 @@ mean or the CVaR of J over M sampled conditions, and both designs are scored
 in hard mode on a fresh sample of 256 conditions (result.json). With --layout
 graded, the graded run's every J is the measure over the M conditions and every
 [design] limit holds in each of them (MODEL.md §13).
-
 """
 
 from __future__ import annotations

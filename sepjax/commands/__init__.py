@@ -1,3 +1,3 @@
 """The commands: ``sepjax``'s subcommands, one module each, above the physics core
-(sepjax/) and beside the outputs (sepjax/output/). ``common`` holds what they and
+(sepjax/) and the outputs (sepjax/output/). ``common`` holds what they and
 ``python -m optimize`` share."""

@@ -67,7 +67,7 @@ class Parameter:
 
     @property
     def derived_from(self) -> tuple[str, ...]:
-        """The keys a derived default follows (params.DERIVED_FROM); () for a set key."""
+        """The keys a derived default follows (derived.DERIVED_FROM); () for a set key."""
         return DERIVED_FROM[self.path.key] if self.derived else ()
 
 
