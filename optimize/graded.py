@@ -1131,10 +1131,10 @@ def write(
 
     from optimize import store
     from sepjax.config import as_run
-    from sepjax.output.files import write_json
+    from sepjax.output.files import write_record
 
     out = Path(out)
-    write_json(out / "result.json", as_dict(r, counts))
+    write_record(out / "result.json", as_dict(r, counts))
     if r.best_params is not None:
         store.write_toml(out / "best.toml", as_run(r.best_params) | (extra or {}))
     if plots:

@@ -52,3 +52,17 @@ def test_clearing_removes_what_sepjax_wrote_and_nothing_else(tmp_path):
     assert clear_written(tmp_path) == []  # no manifest: nothing to do
     write_text(tmp_path / "motion.png", "y")  # recorded again after a clear
     assert (tmp_path / MANIFEST).read_text().split() == ["motion.png"]
+
+
+def test_a_result_file_opens_with_the_version_and_format_that_wrote_it(tmp_path):
+    import json
+
+    from sepjax import __version__
+    from sepjax.output.files import RECORD_FORMAT, write_record
+
+    path = tmp_path / "summary.json"
+    write_record(path, {"sepjax": {"version": "stale"}, "pitch_sub_deg": 2.5, "valid": True})
+    got = json.loads(path.read_text())
+    assert list(got) == ["sepjax", "pitch_sub_deg", "valid"]
+    assert got["sepjax"] == {"version": __version__, "format": RECORD_FORMAT}
+    assert got["pitch_sub_deg"] == 2.5 and got["valid"] is True

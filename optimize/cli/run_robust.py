@@ -22,7 +22,7 @@ from sepjax.commands.common import (
     out_dir,
 )
 from sepjax.config import Config, ConfigError, as_run
-from sepjax.output.files import write_json, write_text
+from sepjax.output.files import write_json, write_record, write_text
 from sepjax.params import exact_slots, with_slots
 
 
@@ -141,7 +141,7 @@ def run(a, write: bool = True) -> int:
     }
     own = with_slots(params, exact_slots(n))  # the design's own gaskets, not the padding
     store.write_toml(out / "best.toml", as_run(own) | {"uncertainty": cfg.values["uncertainty"]})
-    write_json(out / "result.json", result)
+    write_record(out / "result.json", result)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["step", "robust_objective_smooth", "stiffness", "count", "spacing"])

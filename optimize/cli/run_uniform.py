@@ -25,7 +25,7 @@ from sepjax.commands.common import (
 )
 from sepjax.config import Config, ConfigError, as_run
 from sepjax.derived import derive
-from sepjax.output.files import write_json, write_text
+from sepjax.output.files import write_json, write_record, write_text
 from sepjax.params import exact_slots, with_slots
 
 PAPER_STIFFNESS = (2.5e5, 5e5, 1e6)  # §4.2, n = 20
@@ -143,7 +143,7 @@ def _finish(out, s, setup, state, interrupted, *, plots=True, write=True):
         r = r | {
             "table": {"baseline": base, "design": design_table.column(r["objective"], r["metrics"])}
         }
-        write_json(out / "result.json", r)
+        write_record(out / "result.json", r)
         print(
             f"best integer design: k_e = {d['stiffness']:.6g} N/m, n = {d['count']}, "
             f"Δl = {d['spacing']:.6g} m; hard-mode J = {r['objective']:.5g} "
@@ -203,7 +203,7 @@ def _keep_better_on_disk(out, results):
     path = out / "result.json"
     if not path.is_file():
         return results
-    old = store.read_json(path)
+    old = {k: v for k, v in store.read_json(path).items() if k != "sepjax"}
     old = old.get("front", [old])
     by_weight = {float(r["weight"]): r for r in old if "objective" in r}
     kept = []
@@ -261,7 +261,7 @@ def _write_pareto(out, results, cases):
             + [m["status"]]
         )
     write_text(out / "pareto.csv", buf.getvalue())
-    write_json(out / "result.json", {"front": results})
+    write_record(out / "result.json", {"front": results})
     if cases is not None:
         from optimize import plots as pl
 

@@ -835,10 +835,10 @@ def write(out: Path, cfg: Config, spec: Spec, c: Calibration, *, plots: bool = T
     """fit.json, calibrated.toml and (``plots``) fit.png in ``out``."""
     import tomli_w
 
-    from sepjax.output.files import write_text
+    from sepjax.output.files import write_record, write_text
 
     out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "fit.json", json.dumps(c.record, indent=2) + "\n")
+    write_record(out / "fit.json", c.record)
     header = "# sepjax calibrate: the config with the fitted parameters (see fit.json)\n"
     write_text(
         out / "calibrated.toml", header + tomli_w.dumps(calibrated_values(cfg, spec, c.params))

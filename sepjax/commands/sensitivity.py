@@ -286,12 +286,12 @@ def write(out, result: Sensitivity, *, plots: bool = True) -> list[str]:
     """sensitivity.csv, sensitivity.json and one tornado_<metric>.png per metric."""
     from pathlib import Path
 
-    from sepjax.output.files import write_json, write_text
+    from sepjax.output.files import write_record, write_text
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "sensitivity.csv", csv_text(result.record))
-    write_json(out / "sensitivity.json", result.record)
+    write_record(out / "sensitivity.json", result.record)
     names = ["sensitivity.csv", "sensitivity.json"]
     if plots:
         from sepjax.output import plots as pl

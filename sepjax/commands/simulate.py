@@ -145,14 +145,14 @@ def compare_with_hard(out: Path, summary: dict, params) -> list[str]:
     warning line for each beyond metrics.SMOOTH_HARD_WARN."""
     from sepjax import metrics as mx
     from sepjax.integrate import simulate
-    from sepjax.output.files import write_json
+    from sepjax.output.files import write_record
     from sepjax.params import with_contact
 
     hard = with_contact(params, "hard")
     h = mx.summary(simulate(hard).metrics, hard)
     diffs = {k: mx.relative_difference(summary[k], h[k]) for k in mx.SCALARS}
     summary["smooth_vs_hard"] = diffs
-    write_json(out / "summary.json", summary)
+    write_record(out / "summary.json", summary)
     lines = []
     for k, r in diffs.items():
         if r is not None and abs(r) > mx.SMOOTH_HARD_WARN:

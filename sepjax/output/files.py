@@ -86,6 +86,28 @@ def write_json(path: Path, obj) -> None:
     write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
+# The layout of the result files (summary.json, result.json, fit.json,
+# sensitivity.json): bumped when a key changes its meaning or goes away.
+RECORD_FORMAT = 1
+
+
+def with_header(record: dict) -> dict:
+    """``record`` behind a ``"sepjax"`` entry: the version that wrote it and the format."""
+    from importlib import metadata
+
+    try:
+        version = metadata.version("sepjax")
+    except metadata.PackageNotFoundError:  # pragma: no cover - an uninstalled checkout
+        version = "0+unknown"
+    rest = {k: v for k, v in record.items() if k != "sepjax"}
+    return {"sepjax": {"version": version, "format": RECORD_FORMAT}} | rest
+
+
+def write_record(path: Path, record: dict) -> None:
+    """``write_json`` of a result file, with its ``with_header`` entry."""
+    write_json(path, with_header(record))
+
+
 def save_figure(fig, path: Path, *, dpi: int = 110) -> None:
     """Save a matplotlib figure as PNG atomically and close it."""
     import matplotlib.pyplot as plt

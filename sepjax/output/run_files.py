@@ -11,7 +11,7 @@ import tomli_w
 from sepjax import kinematics as kin
 from sepjax import metrics as mx
 from sepjax.config import as_run
-from sepjax.output.files import atomic_write, write_json, write_text
+from sepjax.output.files import atomic_write, write_record, write_text
 
 
 def trajectory_arrays(result, params) -> dict[str, np.ndarray]:
@@ -53,6 +53,6 @@ def write_run(out: Path, result, params) -> dict:
     arrays = trajectory_arrays(result, params)
     atomic_write(out / "trajectory.npz", lambda f: np.savez(f, **arrays))
     summary = summary_dict(result, params)
-    write_json(out / "summary.json", summary)
+    write_record(out / "summary.json", summary)
     write_text(out / "config.toml", tomli_w.dumps(as_run(params)))
     return summary
