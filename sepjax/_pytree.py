@@ -64,14 +64,13 @@ def rebuilt(obj, **fields):
     """``obj`` with other values of some fields, rebuilt as JAX rebuilds it
     (``tree_unflatten``, so not validated again): for a program's signature,
     where a value that validation would check is never read."""
-    names = {f.name for f in dataclasses.fields(obj)}
-    unknown = sorted(set(fields) - names)
+    every = dataclasses.fields(obj)
+    unknown = sorted(set(fields) - {f.name for f in every})
     if unknown:
         raise TypeError(f"{type(obj).__name__}: no fields {unknown}")
 
     def value(f):
         return fields.get(f.name, getattr(obj, f.name))
 
-    every = dataclasses.fields(obj)
     aux = tuple(value(f) for f in every if f.metadata.get("static"))
     return type(obj).tree_unflatten(aux, [value(f) for f in every if not f.metadata.get("static")])

@@ -23,7 +23,8 @@ def _smooth_stiffening() -> float:
     u = 2.4
     for _ in range(50):
         f, df = u * math.tanh(u / 2) - 2.0, math.tanh(u / 2) + u / (2 * math.cosh(u / 2) ** 2)
-        u, step = u - f / df, f / df
+        step = f / df
+        u -= step
         if abs(step) < 1e-15:
             break
     s = 1.0 / (1.0 + math.exp(-u))

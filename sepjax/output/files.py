@@ -1,7 +1,7 @@
 """Atomic file writes: a temporary file beside the target, then a rename.
 
-The bottom layer of the application side: it imports nothing from sepjax, so
-the writers of runs, sweeps, figures and optimiser folders all share it.
+The bottom layer of the application side: it imports only the package's version,
+so the writers of runs, sweeps, figures and optimiser folders all share it.
 """
 
 from __future__ import annotations
@@ -93,14 +93,10 @@ RECORD_FORMAT = 1
 
 def with_header(record: dict) -> dict:
     """``record`` behind a ``"sepjax"`` entry: the version that wrote it and the format."""
-    from importlib import metadata
+    from sepjax import __version__
 
-    try:
-        version = metadata.version("sepjax")
-    except metadata.PackageNotFoundError:  # pragma: no cover - an uninstalled checkout
-        version = "0+unknown"
     rest = {k: v for k, v in record.items() if k != "sepjax"}
-    return {"sepjax": {"version": version, "format": RECORD_FORMAT}} | rest
+    return {"sepjax": {"version": __version__, "format": RECORD_FORMAT}} | rest
 
 
 def write_record(path: Path, record: dict) -> None:
