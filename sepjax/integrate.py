@@ -10,6 +10,7 @@ optional progress bar); batches are compiled in ``batch``, gradients in
 from __future__ import annotations
 
 import functools
+import os
 from typing import TYPE_CHECKING, NamedTuple
 
 import jax
@@ -141,6 +142,24 @@ class Carry(NamedTuple):
     acc: mx.Acc
 
 
+RK4_ENV = "SEPJAX_RK4"
+RK4_FORMS = ("unrolled", "loop")
+
+
+def _default_unroll() -> bool:
+    """Whether ``rollout`` writes the four RK4 stages out unless told: $SEPJAX_RK4,
+    "unrolled" (the default) or "loop". The loop compiles a gradient about twice as
+    fast and runs slower on long runs (benchmarks/RESULTS.md), so it suits work that
+    compiles more than it runs: short runs, a test suite. Results agree to rounding."""
+    form = os.environ.get(RK4_ENV, "unrolled").strip().lower() or "unrolled"
+    if form not in RK4_FORMS:
+        raise ValueError(f"${RK4_ENV} = {form!r}: must be 'unrolled' or 'loop'")
+    return form == "unrolled"
+
+
+DEFAULT_UNROLL = _default_unroll()
+
+
 class Form(NamedTuple):
     """How a step is written (static): ``branch`` evaluates only its own stage's
     equations (a ``lax.cond``), else both stages selected; ``unroll`` writes the
@@ -252,7 +271,12 @@ def _finish(carry: Carry, samples, params: Params, temperature) -> Result:
 
 
 def rollout(
-    params: Params, y0=None, *, temperature=None, branch: bool = False, unroll: bool = True
+    params: Params,
+    y0=None,
+    *,
+    temperature=None,
+    branch: bool = False,
+    unroll: bool | None = None,
 ) -> Result:
     """Integrate one separation; pure and traceable.
 
@@ -273,7 +297,9 @@ def rollout(
     program holds one vector field instead of four and a gradient compiles
     1.2–2.4 × faster, but on the default case every run measured 1.1–4 × slower
     (benchmarks/RESULTS.md), so rollouts that run many times keep them unrolled.
+    ``unroll=None`` takes $SEPJAX_RK4 (``DEFAULT_UNROLL``, read at import).
     """
+    unroll = DEFAULT_UNROLL if unroll is None else unroll
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     carry, samples = _advance(

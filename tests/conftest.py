@@ -18,6 +18,11 @@ os.environ.setdefault(
 # which is also what the commands' children inherit. test_xla_cpu checks that the
 # commands' path gives the same results.
 os.environ.setdefault("SEPJAX_XLA_CPU", "off")
+# The suite compiles far more than it runs, so its rollouts loop over the four RK4
+# stages (one vector field per program, not four: a gradient compiles in about half
+# the time). test_integrate holds the unrolled form, the library's default, to the
+# loop's results; the kernels and subprocesses inherit the setting.
+os.environ.setdefault("SEPJAX_RK4", "loop")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
@@ -45,11 +50,6 @@ def assert_same_program_results(a, b, err_msg=""):
         x, y = np.asarray(x), np.asarray(y)
         big = np.max(np.abs(x), initial=0.0, where=np.isfinite(x)) if x.size else 0.0
         np.testing.assert_allclose(y, x, rtol=1e-12, atol=1e-12 * big, err_msg=err_msg)
-
-
-@pytest.fixture(scope="session")
-def hard_params():
-    return make_params('sim.contact="hard"', "sim.duration=1.2")
 
 
 # A shortened paper case for the optimiser tests: 0.05 s of stage 1, exit near
