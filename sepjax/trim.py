@@ -18,7 +18,7 @@ from sepjax._pytree import rebuilt
 from sepjax.dynamics import stage1_accelerations, uuv_external
 from sepjax.integrate import initial_state
 from sepjax.kinematics import positions, velocities
-from sepjax.params import Sim
+from sepjax.params import Gaskets, Sim
 
 if TYPE_CHECKING:
     from sepjax.params import Params
@@ -89,14 +89,16 @@ def _newton_jvp(tol, max_iter, primals, tangents):
     return (x, res, it), (d_x, jnp.zeros_like(res), np.zeros(np.shape(it), jax.dtypes.float0))
 
 
-_SIM = Sim()
+_SIM, _GASKETS = Sim(), Gaskets()
 
 
-def _shared_sim(params: Params):
-    """``params`` with the default ``Sim``: stage 1 does not read the integration
-    settings, and their static fields (step count, contact mode) would otherwise
-    compile a new trim solver for every run length."""
-    return rebuilt(params, sim=_SIM)  # not re-validated: Params pairs sim with launch.time
+def _shared(params: Params):
+    """``params`` with the default ``Sim`` and ``Gaskets``: stage 1 reads neither
+    (the sub-vehicle is locked), and their static fields (step count, contact mode,
+    gasket slots) would otherwise compile a new trim solver for every run length
+    and gasket count (a sweep over counts compiled the same program four times)."""
+    # not re-validated: Params pairs sim with launch.time, the gaskets with the tube
+    return rebuilt(params, sim=_SIM, gaskets=_GASKETS)
 
 
 def solve(params: Params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
@@ -104,7 +106,7 @@ def solve(params: Params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
 
     Raises ``ValueError`` naming the residual when Newton does not converge.
     """
-    x, res, it = newton(_shared_sim(params), tol, max_iter)
+    x, res, it = newton(_shared(params), tol, max_iter)
     if not bool(jnp.isfinite(res)) or float(res) > tol:
         raise ValueError(
             f"trim: Newton did not converge in {int(it)} iterations (residual "

@@ -47,3 +47,14 @@ def test_trim_that_cannot_converge_says_so():
     )
     with pytest.raises(ValueError, match="did not converge"):
         trim.solve(p)
+
+
+def test_one_trim_program_serves_every_run_length_contact_mode_and_gasket_count():
+    """Stage 1 reads neither the integration settings nor the gaskets (the sub-vehicle
+    is locked), so a sweep over them solves its trims with one compiled program."""
+    a = trim.solve(make_params())
+    n = trim.newton._cache_size()  # pyright: ignore[reportFunctionMemberAccess]
+    for over in (("gaskets.count=10",), ('sim.contact="hard"', "sim.duration=0.7")):
+        b = trim.solve(make_params(*over, "gaskets.stiffness=2.5e5"))
+        assert [float(v) for v in b] == [float(v) for v in a]
+    assert trim.newton._cache_size() == n  # pyright: ignore[reportFunctionMemberAccess]
