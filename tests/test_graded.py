@@ -89,6 +89,11 @@ def test_the_reverse_mode_gradient_matches_central_differences(short_params):
 
 
 GRADES = (5e4, 1e5, 2e5, 5e5, 1e6, 2e6, 5e6)  # a catalogue [N/m]
+# The graded fixture's [design]; the Ctrl-C test runs the same, so it loads the
+# fixture's compiled programs (their search box is the catalogue's span).
+DESIGN = (
+    f'[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\nstiffness_grades = {list(GRADES)}\n'
+)
 
 
 def _graded_main(cfg, out, *more) -> int:
@@ -105,10 +110,7 @@ def graded_run(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("graded") / "run"
     cfg = out.parent / "design.toml"
-    cfg.write_text(
-        '[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\n'
-        f"stiffness_grades = {list(GRADES)}\n"
-    )
+    cfg.write_text(DESIGN)
     code = _graded_main(cfg, out, "--steps", "3")
     return code, out
 
@@ -158,7 +160,7 @@ def test_a_graded_run_returns_a_hard_feasible_design_that_simulate_reproduces(gr
 @pytest.mark.xdist_group("graded")  # the fixture's programs: only the limit's value differs
 def test_an_infeasible_design_table_exits_non_zero_with_one_line(tmp_path, capsys):
     cfg = tmp_path / "design.toml"  # more than the 20 mm radial gap: no layout can keep it
-    cfg.write_text('[design]\nvary = ["stiffness"]\nmin_clearance_mm = 25.0\n')
+    cfg.write_text(DESIGN.replace("= 14.0", "= 25.0"))
     code = _graded_main(cfg, tmp_path / "run", "--steps", "1")
     assert code == 4
     errors = [x for x in capsys.readouterr().err.splitlines() if x.startswith("optimize: error")]
@@ -184,14 +186,14 @@ def test_snapping_keeps_the_least_gap_and_the_tube():
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("graded")  # the fixture's step program (same [design] keys and vary)
+@pytest.mark.xdist_group("graded")  # the fixture's programs (the same [design])
 def test_ctrl_c_keeps_a_checkpoint_and_resume_ends_where_an_unbroken_run_ends(
     tmp_path, monkeypatch, capsys
 ):
     from optimize import cli
 
     cfg = tmp_path / "design.toml"
-    cfg.write_text('[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\n')
+    cfg.write_text(DESIGN)
 
     def main(out, *more):
         return _graded_main(cfg, out, "--steps", "3", *more)
