@@ -146,7 +146,8 @@ RK4_ENV = "SEPJAX_RK4"
 RK4_FORMS = ("unrolled", "loop")
 
 
-def _default_unroll() -> bool:
+@functools.cache
+def default_unroll() -> bool:
     """Whether ``rollout`` writes the four RK4 stages out unless told: $SEPJAX_RK4,
     "unrolled" (the default) or "loop". The loop compiles a gradient about twice as
     fast and runs slower on long runs (benchmarks/RESULTS.md), so it suits work that
@@ -155,9 +156,6 @@ def _default_unroll() -> bool:
     if form not in RK4_FORMS:
         raise ValueError(f"${RK4_ENV} = {form!r}: must be 'unrolled' or 'loop'")
     return form == "unrolled"
-
-
-DEFAULT_UNROLL = _default_unroll()
 
 
 class Form(NamedTuple):
@@ -297,9 +295,9 @@ def rollout(
     program holds one vector field instead of four and a gradient compiles
     1.2–2.4 × faster, but on the default case every run measured 1.1–4 × slower
     (benchmarks/RESULTS.md), so rollouts that run many times keep them unrolled.
-    ``unroll=None`` takes $SEPJAX_RK4 (``DEFAULT_UNROLL``, read at import).
+    ``unroll=None`` takes $SEPJAX_RK4 (``default_unroll``, read once).
     """
-    unroll = DEFAULT_UNROLL if unroll is None else unroll
+    unroll = default_unroll() if unroll is None else unroll
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     carry, samples = _advance(

@@ -110,6 +110,20 @@ def test_trim_json(capsys):
     assert t["elevator_moment_Nm"] == pytest.approx(4470.44, rel=1e-3)
 
 
+def test_a_bad_rk4_form_in_the_environment_is_one_line(monkeypatch, capsys):
+    from sepjax import integrate
+
+    monkeypatch.setenv("SEPJAX_RK4", "unrolld")
+    integrate.default_unroll.cache_clear()
+    try:
+        assert cli.main(["trim"]) == 2
+    finally:
+        monkeypatch.undo()
+        integrate.default_unroll.cache_clear()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["sepjax: error: $SEPJAX_RK4 = 'unrolld': must be 'unrolled' or 'loop'"]
+
+
 @pytest.mark.slow
 def test_bad_config_exits_2_with_one_line(tmp_path):
     cfg = tmp_path / "bad.toml"

@@ -34,6 +34,7 @@ from sepjax import uncertainty as un
 from sepjax.commands.common import (
     EXIT_USAGE,
     FORCE_HELP,
+    check_environment,
     check_out,
     config_args,
     distributed_args,
@@ -207,6 +208,7 @@ def main(argv=None) -> int:
     setup_process()  # the application owns the process
     a = parser().parse_args(argv)
     try:
+        check_environment()
         _check_args(a)
         if a.evaluate:
             if a.weight is None:

@@ -7,7 +7,7 @@ import argparse
 import sys
 
 from sepjax.commands import calibrate, fit_hydro, reproduce, sensitivity, simulate, sweep
-from sepjax.commands.common import EXIT_USAGE, setup_process
+from sepjax.commands.common import EXIT_USAGE, check_environment, setup_process
 from sepjax.config import ConfigError
 
 
@@ -36,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     setup_process()  # the application owns the process
     args = parser().parse_args(argv)
     try:
+        check_environment()
         return args.func(args)
     except ConfigError as e:
         print(f"sepjax: error: {e}", file=sys.stderr)

@@ -58,6 +58,16 @@ def setup_process() -> None:
             jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
 
 
+def check_environment() -> None:
+    """ConfigError naming a sepjax environment variable with a value it cannot take."""
+    from sepjax import integrate
+
+    try:
+        integrate.default_unroll()
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+
+
 def out_args(p: argparse.ArgumentParser, *, plots: str | None = "skip the PNG figures") -> None:
     """--out, --force and --no-plots (``plots`` is its help; None: no such flag)."""
     p.add_argument("--out", type=Path, help="output folder (default: runs/<date-time>)")
