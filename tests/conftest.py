@@ -18,11 +18,9 @@ os.environ.setdefault(
 # which is also what the commands' children inherit. test_xla_cpu checks that the
 # commands' path gives the same results.
 os.environ.setdefault("SEPJAX_XLA_CPU", "off")
-# The suite compiles far more than it runs, so its rollouts loop over the four RK4
-# stages (one vector field per program, not four: a gradient compiles in about half
-# the time). test_integrate holds the unrolled form, the library's default, to the
-# loop's results; the kernels and subprocesses inherit the setting.
-os.environ.setdefault("SEPJAX_RK4", "loop")
+# The RK4 stage loop ($SEPJAX_RK4=loop) halves a gradient's compile but slows every
+# forward run; over this suite the two cancelled (benchmarks/RESULTS.md), so the
+# suite compiles the library's default, the unrolled stages.
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

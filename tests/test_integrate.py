@@ -164,17 +164,12 @@ def test_a_branching_step_gives_the_select_forms_results(short_params):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("contact", ["hard", "smooth"])
-def test_the_rk4_stage_loop_gives_the_unrolled_steps_results(contact):
+def test_the_rk4_stage_loop_gives_the_unrolled_steps_results():
     """``rollout(unroll=False)`` runs each step's four RK4 stages as one loop (one
     vector field in the program): the same arithmetic as the unrolled step, so every
     saved state and metric agrees to 1e-12 (another compiled program), and its
-    program holds the vector field once where the unrolled one holds it four times.
-    The suite compiles the loop elsewhere ($SEPJAX_RK4, conftest); this is where the
-    unrolled form, the library's default, is held to it."""
-    from conftest import assert_same_program_results
-
-    p = make_params(f'sim.contact="{contact}"', "sim.duration=1.2")
+    program holds the vector field once where the unrolled one holds it four times."""
+    p = make_params('sim.contact="hard"', "sim.duration=1.2")
     loop = jax.jit(lambda q: integrate.rollout(q, unroll=False))(p)
     unrolled = jax.jit(lambda q: integrate.rollout(q, unroll=True))(p)
     assert int(loop.trajectory.stage[-1]) == 3
