@@ -150,8 +150,9 @@ RK4_FORMS = ("unrolled", "loop")
 def default_unroll() -> bool:
     """Whether ``rollout`` writes the four RK4 stages out unless told: $SEPJAX_RK4,
     "unrolled" (the default) or "loop". The loop compiles a gradient about twice as
-    fast and runs slower on long runs (benchmarks/RESULTS.md), so it suits work that
-    compiles more than it runs: short runs, a test suite. Results agree to rounding."""
+    fast and runs slower (a gradient 1.2-1.3 x, a forward run up to 4 x;
+    benchmarks/RESULTS.md), so it suits a few gradients of a short case. Results
+    agree to rounding."""
     form = os.environ.get(RK4_ENV, "unrolled").strip().lower() or "unrolled"
     if form not in RK4_FORMS:
         raise ValueError(f"${RK4_ENV} = {form!r}: must be 'unrolled' or 'loop'")

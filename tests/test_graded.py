@@ -89,8 +89,8 @@ def test_the_reverse_mode_gradient_matches_central_differences(short_params):
 
 
 GRADES = (5e4, 1e5, 2e5, 5e5, 1e6, 2e6, 5e6)  # a catalogue [N/m]
-# The graded fixture's [design]; the Ctrl-C test runs the same, so it loads the
-# fixture's compiled programs (their search box is the catalogue's span).
+# The graded fixture's [design]; the Ctrl-C and infeasible-table tests run it too, so
+# they load the fixture's compiled programs (the catalogue changes the step program).
 DESIGN = (
     f'[design]\nvary = ["stiffness"]\nmin_clearance_mm = 14.0\nstiffness_grades = {list(GRADES)}\n'
 )
