@@ -32,6 +32,7 @@ import numpy as np
 from jax.experimental import multihost_utils
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from sepjax import distributed
 from sepjax import metrics as mx
 from sepjax.integrate import Trajectory, rollout
 
@@ -196,20 +197,24 @@ def _collective():
         raise ProcessGroupLost(str(e).strip().splitlines()[0]) from None
 
 
-def _gather(call):
-    """The global arrays ``call()`` returns, as host numpy arrays in every
-    process; the gather is the one collective of a call."""
+def _gather(fn, args: tuple):
+    """``fn(*args)`` (``fn`` jitted, ``args`` global arrays) as host numpy arrays in
+    every process. Across processes the program is compiled first and run once every
+    process has compiled it (``distributed.barrier``); the gather is the one
+    collective of a call."""
     if jax.process_count() == 1:
-        return jax.tree_util.tree_map(np.asarray, call())
+        return jax.tree_util.tree_map(np.asarray, fn(*args))
     with _collective():
-        return multihost_utils.process_allgather(call(), tiled=True)
+        program = fn.lower(*args).compile()
+        distributed.barrier("sepjax: every process has compiled the program")
+        return multihost_utils.process_allgather(program(*args), tiled=True)
 
 
 def sync(name: str) -> None:
     """Wait until every process reaches ``sync(name)`` (nothing in one process)."""
     if jax.process_count() > 1:
         with _collective():
-            multihost_utils.sync_global_devices(name)
+            distributed.barrier(name)
 
 
 def spread(fn, args: tuple, batched: Sequence[bool], *, out_axis: int | None = 0, devices=None):
@@ -244,7 +249,7 @@ def spread(fn, args: tuple, batched: Sequence[bool], *, out_axis: int | None = 0
     whole = NamedSharding(m, PartitionSpec())
     parts = NamedSharding(m, PartitionSpec("batch")) if split else whole
     placed = tuple(_place(a, parts if f else whole) for a, f in zip(args, batched))
-    out = _gather(lambda: fn(*placed))
+    out = _gather(fn, placed)
     if pad and split:
         out = jax.tree_util.tree_map(lambda x: np.take(x, np.arange(b), axis=out_axis), out)
     return out

@@ -22,6 +22,9 @@ from dataclasses import dataclass
 
 TIMEOUT_S = 60  # joining the group
 HEARTBEAT_S = 30  # a silent process counts as lost after this
+# How long a process waits at a barrier for the others: a peer may still be
+# compiling the same gradient program, 1-3 minutes on a loaded 2-core machine.
+BARRIER_S = 900
 
 
 class JoinError(RuntimeError):
@@ -104,6 +107,24 @@ def reach(coordinator: str, timeout: float) -> None:
                     f"{timeout} s (nothing answers there: {e.strerror or e})"
                 ) from None
             time.sleep(0.25)
+
+
+def barrier(name: str, timeout: float = BARRIER_S) -> None:
+    """Return once every process has called ``barrier(name)``; nothing in one process.
+
+    The wait is the coordination service's, ``timeout`` seconds. A collective's
+    first use has gloo's own 30 s for every peer to arrive, and a peer that is
+    still compiling the program lags longer under load (a two-process run failed
+    with "Gloo context initialization failed: DEADLINE_EXCEEDED"), so a spanning
+    program runs only after this barrier. A peer that dies fails the wait after
+    ``HEARTBEAT_S``.
+    """
+    # The client multihost_utils itself reaches this way: JAX has no public handle.
+    from jax._src import distributed as jax_distributed
+
+    client = jax_distributed.global_state.client
+    if client is not None:
+        client.wait_at_barrier(name, int(timeout * 1000))
 
 
 def writes() -> bool:

@@ -175,3 +175,43 @@ def test_a_pareto_front_over_two_processes_is_the_one_of_one(tmp_path, pareto):
     assert sorted(f.name for f in out.iterdir()) == sorted(f.name for f in pareto.iterdir())
     got, want = (json.loads((d / "result.json").read_text())["front"] for d in (out, pareto))
     assert [r["design"] for r in got] == [r["design"] for r in want]
+
+
+# Process 1 reaches its first collective this long after process 0: past gloo's
+# 30 s for a collective's first use, as a peer still compiling a gradient does.
+LAG_S = 40
+LAGGING = """
+import sys, time
+import jax, jax.numpy as jnp, numpy as np
+from sepjax import batch, distributed as d
+d.start(d.Group(sys.argv[1], 2, int(sys.argv[2])))
+jax.config.update("jax_enable_x64", True)
+jax.devices()
+if jax.process_index() == 1:
+    time.sleep(float(sys.argv[3]))
+x = np.arange(4.0)
+total = batch.spread(jax.jit(jnp.sum), (x,), (True,), out_axis=None)  # an all-reduce inside
+twice = batch.spread(jax.jit(jax.vmap(lambda v: 2 * v)), (x,), (True,))  # then a gather
+batch.sync("the end")
+print(float(total), np.asarray(twice).tolist())
+"""
+
+
+@pytest.mark.slow
+def test_a_process_that_lags_past_gloos_first_use_timeout_is_waited_for():
+    """Each spanning program runs after a coordination-service barrier (``distributed.
+    barrier``): without it process 0 failed with "Gloo context initialization failed:
+    DEADLINE_EXCEEDED" 30 s into its first collective."""
+    port = free_port()
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", LAGGING, f"127.0.0.1:{port}", str(i), str(LAG_S)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    outs = [p.communicate(timeout=LIMIT_S) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [e[-2000:] for _, e in outs]
+    assert [o.splitlines()[-1] for o, _ in outs] == ["6.0 [0.0, 2.0, 4.0, 6.0]"] * 2
