@@ -118,6 +118,10 @@ def solve(params: Params, tol: float = 1e-12, max_iter: int = 50) -> Trim:
 
 
 def apply(params: Params):
-    """``params`` trimmed, and the Trim."""
+    """``params`` trimmed, and the Trim. The trim values are host scalars, as a
+    config's own values are: a program that closes over ``params`` is then the same
+    program whether the trim was solved here or read back from a written config
+    (``--resume`` found its compiled programs in the cache only so)."""
     t = solve(params)
-    return with_trim(params, jnp.stack([t.thrust, t.elevator_moment, t.alpha])), t
+    x = [np.asarray(v, np.float64) for v in (t.thrust, t.elevator_moment, t.alpha)]
+    return with_trim(params, x), t

@@ -188,17 +188,20 @@ def test_snapping_keeps_the_least_gap_and_the_tube():
 @pytest.mark.slow
 @pytest.mark.xdist_group("graded")  # the fixture's programs (the same [design])
 def test_ctrl_c_keeps_a_checkpoint_and_resume_ends_where_an_unbroken_run_ends(
-    tmp_path, monkeypatch, capsys
+    graded_run, tmp_path, monkeypatch, capsys
 ):
+    """The fixture's run is the unbroken one; the resumed run reads its config back from
+    the run's folder and finds the fixture's compiled programs in the cache."""
     from optimize import cli
 
+    code, whole = graded_run
+    assert code == 0
     cfg = tmp_path / "design.toml"
     cfg.write_text(DESIGN)
 
     def main(out, *more):
         return _graded_main(cfg, out, "--steps", "3", *more)
 
-    assert main(tmp_path / "whole") == 0
     make_step = graded.make_step
 
     def interrupted_step(*args):
@@ -221,7 +224,7 @@ def test_ctrl_c_keeps_a_checkpoint_and_resume_ends_where_an_unbroken_run_ends(
     assert part["interrupted"] and part["steps"] == 1  # steps 0 and 1 scored, 2 not taken
     monkeypatch.setattr(graded, "make_step", make_step)
     assert cli.main(["--resume", str(broken), "--no-plots"]) == 0
-    a = json.loads((tmp_path / "whole" / "result.json").read_text())
+    a = json.loads((whole / "result.json").read_text())
     b = json.loads((broken / "result.json").read_text())
     assert [h["step"] for h in b["history"]] == [0, 1, 2, 3] and not b["interrupted"]
     for ha, hb in zip(a["history"], b["history"]):
