@@ -179,7 +179,7 @@ def test_a_pareto_front_over_two_processes_is_the_one_of_one(tmp_path, pareto):
 
 # Process 1 reaches its first collective this long after process 0: past gloo's
 # 30 s for a collective's first use, as a peer still compiling a gradient does.
-LAG_S = 40
+LAG_S = 35
 LAGGING = """
 import sys, time
 import jax, jax.numpy as jnp, numpy as np
