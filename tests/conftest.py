@@ -90,14 +90,22 @@ def pareto(tmp_path_factory):
 
 
 # Files whose tests take longest start first, so the two workers finish together
-# (longest-first packing); within a file the order is unchanged.
+# (longest-first packing); within a file the order is unchanged. An xdist group runs
+# as one unit from its first test on: the "distributed" group (about 200 s of one
+# worker in a clean-clone run) and "graded" (about 85 s) lead. Seconds per file from
+# that run's --durations: graded 200, notebooks 150, distributed 130, optimize 125,
+# launch 75, calibrate 70.
 HEAVY_FIRST = (
-    "test_calibrate.py",
-    "test_optimize.py",
-    "test_robust.py",
-    "test_sensitivity.py",
+    "test_distributed.py",
+    "test_graded.py",
     "test_notebooks.py",
+    "test_optimize.py",
+    "test_launch.py",
+    "test_calibrate.py",
     "test_objective.py",
+    "test_robust.py",
+    "test_readme.py",
+    "test_sensitivity.py",
     "test_hydro.py",
     "test_batch.py",
     "test_added_mass.py",
