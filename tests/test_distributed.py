@@ -195,13 +195,16 @@ twice = batch.spread(jax.jit(jax.vmap(lambda v: 2 * v)), (x,), (True,))  # then 
 batch.sync("the end")
 print(float(total), np.asarray(twice).tolist())
 """
+LAG_TEST = "test_a_process_that_lags_past_gloos_first_use_timeout_is_waited_for"
 
 
-@pytest.mark.slow
-def test_a_process_that_lags_past_gloos_first_use_timeout_is_waited_for():
-    """Each spanning program runs after a coordination-service barrier (``distributed.
-    barrier``): without it process 0 failed with "Gloo context initialization failed:
-    DEADLINE_EXCEEDED" 30 s into its first collective."""
+@pytest.fixture(scope="module", autouse=True)
+def lagging_pair(request):
+    """The lag test's two processes, started with the module's first test when that
+    test is selected: the module's other tests run while process 1 sleeps."""
+    if not any(item.name == LAG_TEST for item in request.session.items):
+        yield None
+        return
     port = free_port()
     procs = [
         subprocess.Popen(
@@ -212,6 +215,18 @@ def test_a_process_that_lags_past_gloos_first_use_timeout_is_waited_for():
         )
         for i in range(2)
     ]
-    outs = [p.communicate(timeout=LIMIT_S) for p in procs]
-    assert [p.returncode for p in procs] == [0, 0], [e[-2000:] for _, e in outs]
+    yield procs
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+
+
+@pytest.mark.slow
+def test_a_process_that_lags_past_gloos_first_use_timeout_is_waited_for(lagging_pair):
+    """Each spanning program runs after a coordination-service barrier (``distributed.
+    barrier``): without it process 0 failed with "Gloo context initialization failed:
+    DEADLINE_EXCEEDED" 30 s into its first collective."""
+    outs = [p.communicate(timeout=LIMIT_S) for p in lagging_pair]
+    assert [p.returncode for p in lagging_pair] == [0, 0], [e[-2000:] for _, e in outs]
     assert [o.splitlines()[-1] for o, _ in outs] == ["6.0 [0.0, 2.0, 4.0, 6.0]"] * 2
