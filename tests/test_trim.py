@@ -58,3 +58,28 @@ def test_one_trim_program_serves_every_run_length_contact_mode_and_gasket_count(
         b = trim.solve(make_params(*over, "gaskets.stiffness=2.5e5"))
         assert [float(v) for v in b] == [float(v) for v in a]
     assert trim.newton._cache_size() == n  # pyright: ignore[reportFunctionMemberAccess]
+
+
+def test_a_trimmed_params_has_the_leaf_kinds_of_its_written_config(tmp_path):
+    """A program that closes over Params lowers each leaf by its kind (a device array
+    and a numpy scalar give different programs): solved in ``prepare`` or read back
+    from the config a run wrote, the leaves are the same kinds, so a resumed run
+    finds the first run's programs in the cache."""
+    import tomli_w
+
+    from sepjax.case import prepare
+    from sepjax.config import Config, as_run
+
+    fresh, t = prepare(Config.load(None, []))
+    assert t is not None  # the default config is trimmed
+    path = tmp_path / "config.toml"
+    path.write_text(tomli_w.dumps(as_run(fresh)))
+    read, _ = prepare(Config.load(path))
+
+    def kinds(p):
+        return [
+            (jax.tree_util.keystr(k), type(v).__name__)
+            for k, v in jax.tree_util.tree_leaves_with_path(p)
+        ]
+
+    assert kinds(fresh) == kinds(read)
