@@ -91,10 +91,9 @@ def pareto(tmp_path_factory):
 
 # Files whose tests take longest start first, so the two workers finish together
 # (longest-first packing); within a file the order is unchanged. An xdist group runs
-# as one unit from its first test on: the "distributed" group (about 200 s of one
-# worker in a clean-clone run) and "graded" (about 85 s) lead. Seconds per file from
-# that run's --durations: graded 200, notebooks 150, distributed 130, optimize 125,
-# launch 75, calibrate 70.
+# as one unit from its first test on, so the "distributed" and "graded" groups lead.
+# Seconds per file in one full run's --durations (2026-12-18, benchmarks/RESULTS.md):
+# graded 203, distributed 168, notebooks 154, optimize 93, launch 88, calibrate 74.
 HEAVY_FIRST = (
     "test_distributed.py",
     "test_graded.py",
