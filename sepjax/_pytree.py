@@ -7,9 +7,10 @@ Why not ``jax.tree_util.register_dataclass``: its unflatten calls ``__init__``,
 so ``__post_init__`` would run on every rebuild inside JAX. Checked with jax
 0.10: one jit, one tree_map and one vmap over such a class pass tracers,
 ``ShapedArray``s, ``BatchTracer``s and concrete arrays through ``__post_init__``.
-Ours converts numbers to float64 and validates ranges there, which must happen
-once, when a user constructs a value; so unflattening here bypasses
-``__init__`` (as equinox does), and the registration is the few lines below.
+Ours converts numbers to float64 and fills derived defaults there, which must
+happen once, when a user constructs a value, and would fail on JAX's
+placeholders; so unflattening here bypasses ``__init__`` (as equinox does),
+and the registration is the few lines below.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ def static(default=dataclasses.MISSING):
 
 class Tree:
     """Base of the pytree dataclasses: ``replace`` (``dataclasses.replace``, so the
-    new value is validated as a constructed one is)."""
+    new value is converted as a constructed one is)."""
 
     def replace(self, **changes: Any) -> Self:
         return dataclasses.replace(self, **changes)  # pyright: ignore[reportArgumentType]
@@ -58,19 +59,3 @@ def pytree_dataclass(cls):
     jax.tree_util.register_pytree_with_keys(cls, flatten, unflatten)
     cls.tree_unflatten = classmethod(lambda _, aux, children: unflatten(aux, children))
     return cls
-
-
-def rebuilt(obj, **fields):
-    """``obj`` with other values of some fields, rebuilt as JAX rebuilds it
-    (``tree_unflatten``, so not validated again): for a program's signature,
-    where a value that validation would check is never read."""
-    every = dataclasses.fields(obj)
-    unknown = sorted(set(fields) - {f.name for f in every})
-    if unknown:
-        raise TypeError(f"{type(obj).__name__}: no fields {unknown}")
-
-    def value(f):
-        return fields.get(f.name, getattr(obj, f.name))
-
-    aux = tuple(value(f) for f in every if f.metadata.get("static"))
-    return type(obj).tree_unflatten(aux, [value(f) for f in every if not f.metadata.get("static")])

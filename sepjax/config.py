@@ -243,15 +243,17 @@ class Config:
         for name in PER_GASKET:
             if isinstance(g.get(name), list):
                 g[name] = tuple(g[name])
+        # The keys as given are checked first, so a bad one is named before a value
+        # derived from it; then the whole set, derived values included.
         return Params(
-            env=Env(**v["env"]),
-            uuv=UUV(**uuv),
-            sub=Sub(**v["sub"]),
-            tube=Tube(**v["tube"]),
-            gaskets=Gaskets(relaxed=relaxed_count, **g),
-            launch=Launch(**v["launch"]),
-            sim=Sim(**sim),
-        )
+            env=Env(**v["env"]).validate(),
+            uuv=UUV(**uuv).validate(),
+            sub=Sub(**v["sub"]).validate(),
+            tube=Tube(**v["tube"]).validate(),
+            gaskets=Gaskets(relaxed=relaxed_count, **g).validate(),
+            launch=Launch(**v["launch"]).validate(),
+            sim=Sim(**sim).validate(),
+        ).validate()
 
 
 def _written(k: Key, v, count: int = 0):

@@ -20,7 +20,6 @@ import numpy as np
 from sepjax import geometry as geo
 from sepjax import kinematics as kin
 from sepjax import metrics as mx
-from sepjax._pytree import rebuilt
 from sepjax.dynamics import Switches, contact, free_field, locked_field, vector_field_aux
 
 if TYPE_CHECKING:
@@ -348,9 +347,8 @@ def _segment_blocks(carry: Carry, params: Params, temperature, n):
 
 def _without_run_length(params: Params) -> Params:
     """``params`` with ``sim.n_steps`` set to 0: simulate's programs take the run
-    length as data, and the step count is static (part of a program's signature).
-    Not validated again: nothing reads the count inside these programs."""
-    return rebuilt(params, sim=rebuilt(params.sim, n_steps=0))
+    length as data, and the step count is static (part of a program's signature)."""
+    return params.replace(sim=params.sim.replace(n_steps=0))
 
 
 # The jit boundary of ``simulate``: a run is one program for its first carry, one

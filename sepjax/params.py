@@ -1,9 +1,13 @@
 """Model parameters (MODEL.md §2) as validated pytrees, SI units, radians.
 
-Each field is named after its config key (``section.key``); validation runs
-at construction, outside jit, and raises one-line ``ValueError``s that name
-the key and the allowed range. Modes and array sizes are static fields, every
-other number is a float64 leaf, so one compiled rollout serves all values.
+Each field is named after its config key (``section.key``). Construction only
+converts numbers to float64 and fills the derived defaults; ``Params.validate``
+checks a whole set once, where a config becomes Params (``Config.build``) or
+where a user's own Params enters a command, and raises one-line
+``ValueError``s that name the key and the allowed range. Intermediate values
+(a half-updated fit, a zero run length in a program's signature) are plain
+data. Modes and array sizes are static fields, every other number is a float64
+leaf, so one compiled rollout serves all values.
 
 Size (about 900 lines): it is the declarations, seven sections of about 90 keys,
 each declared once with its unit, range, meaning, source and symbol, and the
@@ -14,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Self
 
 import jax
 import jax.numpy as jnp
@@ -58,8 +62,9 @@ def _f64(v):
 
 
 class _Leaves(Tree):
-    """Converts every data field to a float64 array and validates concrete values:
-    the declared ranges (``keys.validate_fields``), then the class's own ``checks``."""
+    """A section: construction converts every data field to a float64 array;
+    ``validate`` checks the declared ranges (``keys.validate_fields``), then the
+    class's own ``checks``."""
 
     SECTION = ""
 
@@ -71,12 +76,12 @@ class _Leaves(Tree):
                 continue
             if isinstance(v, (int, float, np.ndarray, list, tuple)) and not isinstance(v, bool):
                 object.__setattr__(self, name, _f64(v))
-        if _is_concrete([getattr(self, n) for n in vars(self)]):
-            self.validate()
 
-    def validate(self):
+    def validate(self) -> Self:
+        """``self``, or a one-line ``ValueError`` naming the key and its allowed range."""
         validate_fields(self, self.SECTION)
         self.checks()
+        return self
 
     def checks(self):
         """Checks beyond the declared ranges (none by default)."""
@@ -805,27 +810,24 @@ class Params(Tree):
     def __post_init__(self):
         if _is_concrete(self):
             require_x64()
-            self._derive()
-            self.validate()
+            missing = [k for k in DERIVED if get_key(self, k) is None]
+            for section, value in derive(self, missing, concrete=True).items():
+                object.__setattr__(self, section, value)
 
-    def _derive(self):
-        """Fill the derived defaults (None) from the other values (MODEL.md §2)."""
-        missing = [k for k in DERIVED if get_key(self, k) is None]
-        if "tube.length" in missing:
-            object.__setattr__(self, "tube", derive(self, ["tube.length"], concrete=True)["tube"])
-        g = self.gaskets
+    def validate(self) -> Params:
+        """``self``, or a one-line ``ValueError``: every section's declared ranges and
+        checks (derived values included), then the checks across sections."""
+        s, t, g = self.sub, self.tube, self.gaskets
+        # first, so a first gasket past the exit is named rather than the negative
+        # spacing derived from it
         check(
             "gaskets.first",
             g.first,
-            bool(np.all(g.first < self.tube.length)),
-            f"< tube.length = {show(self.tube.length)} m (the first gasket sits inside the tube)",
+            bool(np.all(g.first < t.length)),
+            f"< tube.length = {show(t.length)} m (the first gasket sits inside the tube)",
         )
-        rest = [k for k in missing if k != "tube.length"]
-        for section, value in derive(self, rest, concrete=True).items():
-            object.__setattr__(self, section, value)
-
-    def validate(self):
-        s, t, g = self.sub, self.tube, self.gaskets
+        for f in dataclasses.fields(self):
+            getattr(self, f.name).validate()
         if not bool(np.all(s.radius < t.radius)):  # either key may be the one set
             raise ValueError(
                 f"sub.radius = {show(s.radius)} m and tube.radius = {show(t.radius)} m: "
@@ -889,6 +891,7 @@ class Params(Tree):
             f"layout ({omega:.4g} rad/s with all {n} gaskets engaged on both walls; "
             f"RK4 needs ω·dt <= {RK4_LIMIT:.3f})",
         )
+        return self
 
     @property
     def natural_length(self):

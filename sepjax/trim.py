@@ -14,7 +14,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from sepjax._pytree import rebuilt
 from sepjax.dynamics import stage1_accelerations, uuv_external
 from sepjax.integrate import initial_state
 from sepjax.kinematics import positions, velocities
@@ -97,8 +96,7 @@ def _shared(params: Params):
     (the sub-vehicle is locked), and their static fields (step count, contact mode,
     gasket slots) would otherwise compile a new trim solver for every run length
     and gasket count (a sweep over counts compiled the same program four times)."""
-    # not re-validated: Params pairs sim with launch.time, the gaskets with the tube
-    return rebuilt(params, sim=_SIM, gaskets=_GASKETS)
+    return params.replace(sim=_SIM, gaskets=_GASKETS)
 
 
 def solve(params: Params, tol: float = 1e-12, max_iter: int = 50) -> Trim:

@@ -1,4 +1,4 @@
-"""Parameter pytrees: structure, validation outside jit only."""
+"""Parameter pytrees: structure, validation where asked and outside jit only."""
 
 import jax
 import jax.numpy as jnp
@@ -16,9 +16,20 @@ def test_static_fields_are_metadata_and_numbers_are_leaves():
     assert "hard" in str(treedef) and len(leaves) > 30
 
 
-def test_validation_runs_at_construction_not_on_tracers():
+def test_validation_runs_where_asked_not_at_construction_nor_on_tracers():
+    # construction is plain data: an intermediate state (a zero run length in a
+    # program's signature, a half-updated fit) needs no bypass
+    bad = Gaskets(stiffness=-1.0)
+    with pytest.raises(ValueError, match=r"^gaskets.stiffness = -1.0: must be > 0 N/m$"):
+        bad.validate()
+    zero = Params().replace(sim=Params().sim.replace(n_steps=0))
+    assert int(zero.sim.n_steps) == 0
+    with pytest.raises(ValueError, match="^sim.duration = 0: must be at least one step"):
+        zero.validate()
     with pytest.raises(ValueError, match="gaskets.stiffness"):
-        Gaskets(stiffness=-1.0)
+        Params(gaskets=bad).validate()
+    p = Params()
+    assert p.validate() is p
 
     @jax.jit
     def f(p):  # replace() with a tracer must not try to validate it
@@ -37,15 +48,6 @@ def test_gasket_count_is_data_under_vmap():
         jnp.array([5.0, 20.0, 40.0])
     )
     assert list(map(float, sums)) == [5.0, 20.0, 40.0]
-
-
-def _with_dt(params, dt):
-    """``params`` with sim.dt replaced without validation (as a tracer would be)."""
-
-    def swap(path, x):
-        return dt if [k.name for k in path[-2:]] == ["sim", "dt"] else x
-
-    return jax.tree_util.tree_map_with_path(swap, params)
 
 
 def test_a_step_past_the_rk4_bound_is_refused_with_the_bound():
@@ -101,8 +103,8 @@ def test_the_rk4_bound_separates_stable_from_unstable_steps():
     )
     omega, _ = stiffest_contact(p)
     bound = RK4_LIMIT / omega
-    assert bool(simulate(_with_dt(p, 0.95 * bound)).ok)
-    assert not bool(simulate(_with_dt(p, 2.0 * bound)).ok)
+    assert bool(simulate(p.replace(sim=p.sim.replace(dt=0.95 * bound))).ok)
+    assert not bool(simulate(p.replace(sim=p.sim.replace(dt=2.0 * bound))).ok)
 
 
 @pytest.mark.slow

@@ -40,7 +40,7 @@ def run(a) -> int:
     try:
         if a.design:  # the optimiser's box (the config's own design may lie outside it)
             dz.check_inside(d, dz.Bounds.for_params(base))
-        dz.apply(smooth, d)  # concrete: the one-line range checks of Params
+        dz.apply(smooth, d).validate()
     except ValueError as e:
         raise ConfigError(f"--design: {e}") from None
     obj = ob.baseline(base, a.weight, temperature=a.temperature)

@@ -723,11 +723,9 @@ def run(cfg: Config, spec: Spec, *, progress: bool = True, block: int = 16) -> C
     jac = both(u)[2]
     sv = np.linalg.svd(jac, compute_uv=False) if np.all(np.isfinite(jac)) else np.array([np.nan])
     x = full_hard.physical(u)
-    # Traced (no validation of the half-updated intermediate states), then concrete.
-    fitted = jax.jit(lambda p, x: apply_free(p, spec, x, full_hard.derived, full_hard.retrim))(
-        full_hard.params[0], jnp.asarray(x)
+    fitted = jax.tree_util.tree_map(
+        np.asarray, apply_free(full_hard.params[0], spec, x, full_hard.derived, full_hard.retrim)
     )
-    fitted = jax.tree_util.tree_map(np.asarray, fitted)
     idx = {k: i for i, k in enumerate(METRICS)}
     result = {
         "params": {f.key: float(v) for f, v in zip(spec.free, x)},
