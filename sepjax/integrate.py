@@ -10,7 +10,6 @@ optional progress bar); batches are compiled in ``batch``, gradients in
 from __future__ import annotations
 
 import functools
-import os
 from typing import TYPE_CHECKING, NamedTuple
 
 import jax
@@ -21,6 +20,7 @@ from sepjax import geometry as geo
 from sepjax import kinematics as kin
 from sepjax import metrics as mx
 from sepjax.dynamics import Switches, contact, free_field, locked_field, vector_field_aux
+from sepjax.stepform import Form, default_unroll
 
 if TYPE_CHECKING:
     from sepjax.params import Params
@@ -139,32 +139,6 @@ class Carry(NamedTuple):
     y: jnp.ndarray
     latched: jnp.ndarray
     acc: mx.Acc
-
-
-RK4_ENV = "SEPJAX_RK4"
-RK4_FORMS = ("unrolled", "loop")
-
-
-@functools.cache
-def default_unroll() -> bool:
-    """Whether ``rollout`` writes the four RK4 stages out unless told: $SEPJAX_RK4,
-    "unrolled" (the default) or "loop". The loop compiles a gradient about twice as
-    fast and runs slower (a gradient 1.2-1.3 x, a forward run up to 4 x;
-    benchmarks/RESULTS.md), so it suits a few gradients of a short case. Results
-    agree to rounding."""
-    form = os.environ.get(RK4_ENV, "unrolled").strip().lower() or "unrolled"
-    if form not in RK4_FORMS:
-        raise ValueError(f"${RK4_ENV} = {form!r}: must be 'unrolled' or 'loop'")
-    return form == "unrolled"
-
-
-class Form(NamedTuple):
-    """How a step is written (static): ``branch`` evaluates only its own stage's
-    equations (a ``lax.cond``), else both stages selected; ``unroll`` writes the
-    four RK4 stages out, else one loop over them (``rk4_step``)."""
-
-    branch: bool = False
-    unroll: bool = True
 
 
 def _slope(field):
@@ -292,12 +266,13 @@ def rollout(
     default select form is the faster there. The results agree to rounding.
 
     ``unroll=False`` loops over each step's four RK4 stages (``rk4_step``): the
-    program holds one vector field instead of four and a gradient compiles
-    1.2–2.4 × faster, but on the default case every run measured 1.1–4 × slower
-    (benchmarks/RESULTS.md), so rollouts that run many times keep them unrolled.
-    ``unroll=None`` takes $SEPJAX_RK4 (``default_unroll``, read once).
+    program holds one vector field instead of four. A gradient then compiles 2-2.5 ×
+    faster and runs as fast, a plain run is up to 4.8 × slower (benchmarks/RESULTS.md).
+    ``unroll=None`` (``default_unroll``, $SEPJAX_RK4) loops where ``params`` or
+    ``y0`` are being differentiated inside the traced function and writes the
+    stages out otherwise.
     """
-    unroll = default_unroll() if unroll is None else unroll
+    unroll = default_unroll((params, y0)) if unroll is None else unroll
     y0 = initial_state(params) if y0 is None else y0
     temperature = mx.DEFAULT_TEMPERATURE if temperature is None else temperature
     carry, samples = _advance(

@@ -18,9 +18,6 @@ os.environ.setdefault(
 # which is also what the commands' children inherit. test_xla_cpu checks that the
 # commands' path gives the same results.
 os.environ.setdefault("SEPJAX_XLA_CPU", "off")
-# The RK4 stage loop ($SEPJAX_RK4=loop) halves a gradient's compile but slows every
-# forward run; over this suite the two cancelled (benchmarks/RESULTS.md), so the
-# suite compiles the library's default, the unrolled stages.
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

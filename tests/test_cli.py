@@ -111,17 +111,17 @@ def test_trim_json(capsys):
 
 
 def test_a_bad_rk4_form_in_the_environment_is_one_line(monkeypatch, capsys):
-    from sepjax import integrate
+    from sepjax import stepform
 
     monkeypatch.setenv("SEPJAX_RK4", "unrolld")
-    integrate.default_unroll.cache_clear()
+    stepform.rk4_form.cache_clear()
     try:
         assert cli.main(["trim"]) == 2
     finally:
         monkeypatch.undo()
-        integrate.default_unroll.cache_clear()
+        stepform.rk4_form.cache_clear()
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["sepjax: error: $SEPJAX_RK4 = 'unrolld': must be 'unrolled' or 'loop'"]
+    assert err == ["sepjax: error: $SEPJAX_RK4 = 'unrolld': must be 'auto', 'unrolled' or 'loop'"]
 
 
 @pytest.mark.slow

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import SHORT, assert_same_program_results, make_params
 
-from sepjax import integrate
+from sepjax import integrate, stepform
 from sepjax import metrics as mx
 from sepjax.dynamics import Switches, vector_field_aux
 from sepjax.params import with_slots
@@ -181,6 +181,30 @@ def test_the_rk4_stage_loop_gives_the_unrolled_steps_results():
         return str(j).count("name=vector_field_aux")
 
     assert (fields(False), fields(True)) == (1, 4)
+
+
+def test_a_differentiated_rollout_loops_over_the_rk4_stages_and_a_plain_one_does_not():
+    """``unroll=None`` ("auto"): one vector field in the program where the inputs are
+    differentiated (jvp, jacfwd, grad, vjp, and vmap inside grad), four otherwise
+    (a plain run, jit, vmap)."""
+    p = make_params('sim.contact="smooth"', "sim.duration=0.6")
+    k = p.gaskets.stiffness
+
+    def load(k):
+        return integrate.rollout(
+            p.replace(gaskets=p.gaskets.replace(stiffness=k))
+        ).metrics.peak_load
+
+    def fields(fn, *args):
+        return str(jax.make_jaxpr(fn)(*args)).count("name=vector_field_aux")
+
+    ks = jnp.stack([k, 2 * k])
+    assert fields(load, k) == fields(jax.vmap(load), ks) == 4
+    assert fields(lambda k: jax.jvp(load, (k,), (k,))[1], k) == fields(jax.jacfwd(load), k) == 1
+    # a gradient's jaxpr holds the field 10 times with the loop, 24 times unrolled
+    assert fields(jax.grad(load), k) == 10
+    assert fields(jax.grad(lambda k: jnp.sum(jax.vmap(load)(jnp.stack([k, 2 * k])))), k) == 10
+    assert not stepform.differentiated((p, None))
 
 
 @pytest.mark.slow

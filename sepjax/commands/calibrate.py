@@ -430,7 +430,10 @@ def make_model(spec: Spec, cases_batched, masks, derived, retrim):
 
     def one(p, mask, x):
         p = apply_free(p, spec, x, derived, retrim)
-        return metric_vector(rollout(p).metrics, p, mask)
+        # Unrolled under jacfwd too: the stage loop ran calibration/paper.toml in
+        # 4:28 against 6:28, but its Jacobian (condition number 2.8e16) carried the
+        # loop's rounding into the fitted values at 1e-9 (benchmarks/RESULTS.md).
+        return metric_vector(rollout(p, unroll=True).metrics, p, mask)
 
     def model(x):
         return jax.vmap(one, in_axes=(0, 0, None))(cases_batched, masks, x)

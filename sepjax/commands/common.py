@@ -60,10 +60,10 @@ def setup_process() -> None:
 
 def check_environment() -> None:
     """ConfigError naming a sepjax environment variable with a value it cannot take."""
-    from sepjax import integrate
+    from sepjax import stepform
 
     try:
-        integrate.default_unroll()
+        stepform.rk4_form()
     except ValueError as e:
         raise ConfigError(str(e)) from None
 

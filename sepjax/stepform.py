@@ -1,0 +1,69 @@
+"""How a rollout writes its RK4 step (static, part of a program's signature):
+``Form`` (branching or selecting stages, RK4 stages unrolled or looped) and the
+default choice of the RK4 form, $SEPJAX_RK4 and whether the inputs are being
+differentiated (README, "The RK4 form")."""
+
+from __future__ import annotations
+
+import functools
+import os
+from typing import NamedTuple
+
+import jax
+from jax.core import Tracer
+
+RK4_ENV = "SEPJAX_RK4"
+RK4_FORMS = ("auto", "unrolled", "loop")
+
+# The tracers of jax.jvp/jacfwd and of jax.grad/vjp (linearize): JAX has no public
+# name for them. Without them (another JAX) "auto" falls back to the unrolled form.
+try:
+    from jax._src.interpreters.ad import JVPTracer, LinearizeTracer
+
+    _AD_TRACERS: tuple[type, ...] = (JVPTracer, LinearizeTracer)
+except ImportError:  # pragma: no cover
+    _AD_TRACERS = ()
+
+
+@functools.cache
+def rk4_form() -> str:
+    """How ``rollout`` writes the four RK4 stages unless told: $SEPJAX_RK4, "auto"
+    (the default), "unrolled" or "loop" (read once)."""
+    form = os.environ.get(RK4_ENV, "auto").strip().lower() or "auto"
+    if form not in RK4_FORMS:
+        raise ValueError(f"${RK4_ENV} = {form!r}: must be 'auto', 'unrolled' or 'loop'")
+    return form
+
+
+def differentiated(tree) -> bool:
+    """Whether a leaf of ``tree`` is being differentiated (a value that a jvp, jacfwd,
+    grad or vjp traces, also under vmap inside them)."""
+    for x in jax.tree_util.tree_leaves(tree):
+        while isinstance(x, Tracer):
+            if isinstance(x, _AD_TRACERS):
+                return True
+            x = getattr(x, "val", None)  # a BatchTracer's own value
+    return False
+
+
+def default_unroll(tree=()) -> bool:
+    """Whether ``rollout`` of the inputs ``tree`` writes the RK4 stages out.
+
+    "auto": written out for a plain run, one loop over them where the inputs are
+    differentiated. On this project's 2-core machine (benchmarks/RESULTS.md, "The
+    stage loop for derivatives") the loop compiles a gradient 2-2.5 x faster and
+    runs it as fast or faster, on both XLA:CPU paths, while a plain run is up to
+    4.8 x slower with it. Results agree to rounding (1e-12)."""
+    form = rk4_form()
+    if form == "auto":
+        return not differentiated(tree)
+    return form == "unrolled"
+
+
+class Form(NamedTuple):
+    """How a step is written (static): ``branch`` evaluates only its own stage's
+    equations (a ``lax.cond``), else both stages selected; ``unroll`` writes the
+    four RK4 stages out, else one loop over them (``rk4_step``)."""
+
+    branch: bool = False
+    unroll: bool = True
