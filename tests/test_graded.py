@@ -68,8 +68,7 @@ def test_the_reverse_mode_gradient_matches_central_differences(short_params):
     goal = graded.goal_for(p, 0.5, 0.5, 0.01, "smooth")
     lim = {"min_clearance_mm": 15.0}
 
-    @jax.jit
-    def f(z):
+    def f(z):  # differentiated inside the program, as the optimiser's step is
         m = graded.rollout(graded.apply(p, space.layout(z)), temperature=goal.temperature).metrics
         return graded.lagrangian(
             goal.value(m),
@@ -80,10 +79,11 @@ def test_the_reverse_mode_gradient_matches_central_differences(short_params):
     z0 = jnp.asarray(space.start(np.full(20, 5e5), np.full(20, 5e5), space.fixed_positions))
     z0 = z0 + 0.3 * jnp.sin(jnp.arange(space.size))  # off the uniform point
     g = np.asarray(jax.jit(jax.grad(f))(z0))
+    run = jax.jit(f)
     h = 1e-4
     for i in (3, 17, 20 + 12, 40 + 5, 40 + 14):
         e = jnp.zeros(space.size).at[i].set(h)
-        fd = (float(f(z0 + e)) - float(f(z0 - e))) / (2 * h)
+        fd = (float(run(z0 + e)) - float(run(z0 - e))) / (2 * h)
         assert abs(fd) > 1e-5, i
         assert g[i] == pytest.approx(fd, rel=1e-3), (i, g[i], fd)
 

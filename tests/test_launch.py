@@ -130,18 +130,19 @@ def test_the_gradient_in_the_knot_forces_matches_central_differences():
     program, 1e-4 relative."""
     p = _shaped("[0, 0.02, 0.04, 0.06]", "[1.2e5, 1.8e5, 1.5e5, 1.1e5]", 'sim.contact="smooth"')
 
-    @jax.jit
-    def metrics(forces):
+    def metrics(forces):  # differentiated inside each program, as a user's code is
         m = rollout(p.replace(launch=p.launch.replace(forces=forces))).metrics
         return jnp.stack([m.soft_pitch, m.soft_load, m.exit_speed])
 
+    run = jax.jit(metrics)
+    tangent = jax.jit(lambda f, e: jax.jvp(metrics, (f,), (e,))[1])  # one program, 4 directions
     f0 = jnp.asarray(p.launch.forces)
     h = 50.0  # N, of forces near 1.5e5
     reverse = np.asarray(jax.jit(jax.jacrev(metrics))(f0))  # (3, 4)
     for i in range(4):
         e = jnp.zeros(4).at[i].set(1.0)
-        _, d = jax.jvp(metrics, (f0,), (e,))
-        fd = (np.asarray(metrics(f0 + h * e)) - np.asarray(metrics(f0 - h * e))) / (2 * h)
+        d = tangent(f0, e)
+        fd = (np.asarray(run(f0 + h * e)) - np.asarray(run(f0 - h * e))) / (2 * h)
         assert np.all(np.abs(fd) > 0), (i, fd)
         np.testing.assert_allclose(np.asarray(d), fd, rtol=1e-4, err_msg=str(i))
         # reverse mode too: the exit speed's gradient was NaN there before its
