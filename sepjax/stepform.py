@@ -51,9 +51,11 @@ def default_unroll(tree=()) -> bool:
 
     "auto": written out for a plain run, one loop over them where the inputs are
     differentiated. On this project's 2-core machine (benchmarks/RESULTS.md, "The
-    stage loop for derivatives") the loop compiles a gradient 2-2.5 x faster and
-    runs it as fast or faster, on both XLA:CPU paths, while a plain run is up to
-    4.8 x slower with it. Results agree to rounding (1e-12)."""
+    stage loop for derivatives") the loop compiles a derivative 1.4-3 x faster; it
+    runs a gradient 1.4-1.7 x slower on the commands' XLA:CPU path (faster on
+    XLA's default one), which pays up to about 30 forward-mode or 120 reverse-mode
+    gradients of the default case, and a plain run up to 4.7 x slower. Results
+    agree to rounding (1e-12)."""
     form = rk4_form()
     if form == "auto":
         return not differentiated(tree)
