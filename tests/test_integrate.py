@@ -183,6 +183,7 @@ def test_the_rk4_stage_loop_gives_the_unrolled_steps_results():
     assert (fields(False), fields(True)) == (1, 4)
 
 
+@pytest.mark.slow
 def test_a_differentiated_rollout_loops_over_the_rk4_stages_and_a_plain_one_does_not():
     """``unroll=None`` ("auto"): one vector field in the program where the inputs are
     differentiated (jvp, jacfwd, grad, vjp, and vmap inside grad), four otherwise
