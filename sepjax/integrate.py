@@ -266,8 +266,9 @@ def rollout(
     default select form is the faster there. The results agree to rounding.
 
     ``unroll=False`` loops over each step's four RK4 stages (``rk4_step``): the
-    program holds one vector field instead of four. A gradient then compiles 2-2.5 ×
-    faster and runs as fast, a plain run is up to 4.8 × slower (benchmarks/RESULTS.md).
+    program holds one vector field instead of four. A derivative then compiles
+    1.4–3 × faster and, on the commands' XLA:CPU path, runs 1.4–1.7 × slower; a
+    plain run is up to 4.7 × slower (benchmarks/RESULTS.md).
     ``unroll=None`` (``default_unroll``, $SEPJAX_RK4) loops where ``params`` or
     ``y0`` are being differentiated inside the traced function and writes the
     stages out otherwise.

@@ -2,8 +2,8 @@
 
 Each field is named after its config key (``section.key``). Construction only
 converts numbers to float64 and fills the derived defaults; ``Params.validate``
-checks a whole set once, where a config becomes Params (``Config.build``) or
-where a user's own Params enters a command, and raises one-line
+checks a whole set once, where a config becomes Params (``Config.build``; also
+the design ``optimize --evaluate`` applies), and raises one-line
 ``ValueError``s that name the key and the allowed range. Intermediate values
 (a half-updated fit, a zero run length in a program's signature) are plain
 data. Modes and array sizes are static fields, every other number is a float64

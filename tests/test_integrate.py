@@ -186,7 +186,7 @@ def test_the_rk4_stage_loop_gives_the_unrolled_steps_results():
 @pytest.mark.slow
 def test_a_differentiated_rollout_loops_over_the_rk4_stages_and_a_plain_one_does_not():
     """``unroll=None`` ("auto"): one vector field in the program where the inputs are
-    differentiated (jvp, jacfwd, grad, vjp, and vmap inside grad), four otherwise
+    differentiated (jvp, jacfwd, grad, and vmap inside grad), four otherwise
     (a plain run, jit, vmap)."""
     p = make_params('sim.contact="smooth"', "sim.duration=0.6")
     k = p.gaskets.stiffness
