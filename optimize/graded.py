@@ -48,7 +48,7 @@ from optimize.constraints import (
 )
 from sepjax import geometry as geo
 from sepjax import metrics as mx
-from sepjax.integrate import rollout
+from sepjax.integrate import rollout, simulate
 from sepjax.keys import check
 from sepjax.output.files import atomic_write
 from sepjax.params import Params, impulse_of, with_contact
@@ -285,9 +285,12 @@ def goal_for(
     return Goal(weight, vibration_weight, float(m.soft_pitch), float(m.soft_load), v, tau)
 
 
-@jax.jit
-def _metrics(params, tau):
-    return rollout(params, temperature=tau).metrics
+def _metrics(params: Params, tau) -> mx.Metrics:
+    """The Metrics of one run of ``params`` (τ_P, τ_F the smooth maxima's temperatures)
+    by ``simulate``, whose programs take every value and the run length as data: every
+    baseline, candidate and iterate of every count's run in one contact mode shares
+    them, and so do the commands' own simulate runs."""
+    return simulate(params, temperature=tau).metrics
 
 
 def lagrangian(j, g, lam):
@@ -349,41 +352,84 @@ def _limit_values(limits: dict) -> jnp.ndarray:
 
 
 def make_score(space: Space, params: Params, goal: Goal, limits: dict, rob: Robust | None = None):
-    """The jitted hard-contact score of z: (J, g, Metrics (M,) with ``rob``); limit
-    values as data."""
+    """The hard-contact score of z: (J, g, Metrics (M,) with ``rob``). Without ``rob``
+    the run is ``simulate``'s (``_metrics``), so the score compiles only the map from
+    z to the layout; with it, one program of the M conditions, limit values as data."""
     keys = tuple(limits)
+    values = _limit_values(limits)
+    if rob is None:
+
+        def nominal(z):
+            lay = _layout_of(z, space)
+            return _judged(params, lay, goal, keys, values, space.launch_violations(lay))
+
+        return nominal
 
     @jax.jit
     def score(z, values):
         lay = space.layout(z)
         return _scored(params, lay, goal, keys, values, space.launch_violations(lay), rob)
 
-    values = _limit_values(limits)
     return lambda z: score(z, values)
 
 
 def make_layout_score(
     params: Params, goal: Goal, limits: dict, space: Space, rob: Robust | None = None
 ):
-    """The jitted hard-contact score of a Layout: (J, g, Metrics); limit values as data,
-    the knot times (with a shaped launch) the space's; robust with ``rob``."""
+    """The hard-contact score of a Layout: (J, g, Metrics); the knot times (with a
+    shaped launch) the space's. Without ``rob`` by ``simulate`` (``_metrics``); with it
+    one program of the conditions, limit values as data."""
     keys = tuple(limits)
     knots = np.asarray(space.knot_times) if "launch" in space.vary else None
+    values = _limit_values(limits)
+
+    def arrays(lay: Layout):
+        k_left, k_right, x, _, forces = (
+            None if v is None else jnp.asarray(v, jnp.float64) for v in lay
+        )
+        return Layout(k_left, k_right, x, knots, forces)
+
+    if rob is None:
+
+        def nominal(lay: Layout):
+            lay = arrays(lay)
+            return _judged(params, lay, goal, keys, values, space.launch_violations(lay))
+
+        return nominal
 
     @jax.jit
     def score(k_left, k_right, x, forces, values):
         lay = Layout(k_left, k_right, x, knots, forces)
         return _scored(params, lay, goal, keys, values, space.launch_violations(lay), rob)
 
-    values = _limit_values(limits)
-
     def evaluate(lay: Layout):
-        k_left, k_right, x, _, forces = (
-            None if v is None else jnp.asarray(v, jnp.float64) for v in lay
-        )
-        return score(k_left, k_right, x, forces, values)
+        a = arrays(lay)
+        return score(a.stiffness_left, a.stiffness_right, a.positions, a.knot_forces, values)
 
     return evaluate
+
+
+def _layout_of(z, space: Space) -> Layout:
+    """``space.layout(z)`` by one small program per space, the knot times the space's."""
+    lay = _layout_program(z, space)
+    return lay if lay.knot_times is None else lay._replace(knot_times=np.asarray(space.knot_times))
+
+
+@functools.partial(jax.jit, static_argnames=("space",))
+def _layout_program(z, space: Space) -> Layout:
+    return space.layout(z)
+
+
+def _judged(params: Params, lay: Layout, goal: Goal, keys, values, launch_g):
+    """(J, g, Metrics) of ``lay`` in one run of ``params`` by ``simulate``."""
+    m = _metrics(apply(params, lay), goal.temperature)
+    j, g = _terms(goal, m, keys, values)
+    return j, jnp.concatenate([g, launch_g]), m
+
+
+@functools.partial(jax.jit, static_argnames=("goal", "keys"))
+def _terms(goal: Goal, m: mx.Metrics, keys, values):
+    return goal.value(m), violations(m, keys, values)
 
 
 def _scored(params: Params, lay: Layout, goal: Goal, keys, values, launch_g, rob):
