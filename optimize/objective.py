@@ -25,7 +25,7 @@ import numpy as np
 from optimize import design as dz
 from optimize.constraints import violations
 from sepjax._pytree import Tree, pytree_dataclass, static
-from sepjax.integrate import rollout
+from sepjax.integrate import rollout, simulate
 from sepjax.keys import check
 from sepjax.metrics import Metrics
 
@@ -152,19 +152,23 @@ def baseline(
     them. Raises ValueError when the baseline has no stage 2 or goes non-finite.
     """
     check("temperature", temperature, 0 < temperature <= 1, "in (0, 1]")
+    Objective(weight, 1.0, 1.0, 1.0, 1.0)  # checks the weight before a run
     d0 = dz.of_params(params)
-    smooth = with_mode(params, "smooth", relaxed_count)
-    probe = Objective(weight, 1.0, 1.0, 1.0, 1.0)
-    m = _terms_jit(d0, smooth, probe).metrics
+    m = _metrics(dz.apply(with_mode(params, "smooth", relaxed_count), d0), (1.0, 1.0))
     if not (np.isfinite(m.nonfinite_time) is np.False_ or np.isnan(m.nonfinite_time)):
         raise ValueError("baseline design: the rollout went non-finite; check sim.dt")
     if not float(m.stage2_duration) > 0:
         raise ValueError("baseline design: no stage 2 within sim.duration (launch.time too late)")
     tau_p = temperature * max(float(m.pitch_sub), 1e-9)
     tau_f = temperature * max(float(m.peak_load), 1e-9)
-    probe = Objective(weight, 1.0, 1.0, tau_p, tau_f)
-    m = _terms_jit(d0, with_mode(params, contact, relaxed_count), probe).metrics
+    m = _metrics(dz.apply(with_mode(params, contact, relaxed_count), d0), (tau_p, tau_f))
     return Objective(weight, float(m.soft_pitch), float(m.soft_load), tau_p, tau_f)
+
+
+def _metrics(params, tau) -> Metrics:
+    """The metrics of one run by ``simulate``: its programs take every value and the
+    run length as data, so each case's baselines share them with its other runs."""
+    return simulate(params, temperature=tau).metrics
 
 
 def evaluate(d: dz.Design, params, obj: Objective) -> Terms:
