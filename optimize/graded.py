@@ -230,13 +230,13 @@ def _metrics_of(params: Params, lay: Layout, tau, c: rb.Conditions | None, rever
     return jax.vmap(one)((c.sections, c.factor))
 
 
-def _combined(goal: Goal, m: mx.Metrics, keys, values, rob: Robust | None):
-    """(J, g (L,)) of Metrics: nominal, or the measure of J and the worst g over the
-    conditions (M,)."""
+def _combined(goal: Goal, m: mx.Metrics, keys, values, measure: rb.Measure | None):
+    """(J, g (L,)) of Metrics: nominal (``measure`` None), or the measure of J and the
+    worst g over the conditions (M,)."""
     j, g = goal.value(m), violations(m, keys, values)
-    if rob is None:
+    if measure is None:
         return j, g
-    return rb.aggregate(j, rob.measure), (jnp.max(g, axis=-1) if keys else g)
+    return rb.aggregate(j, measure), (jnp.max(g, axis=-1) if keys else g)
 
 
 def _worst(m: mx.Metrics) -> int:
@@ -323,7 +323,7 @@ def make_step(space: Space, params: Params, goal: Goal, limits: dict, rob: Robus
     def f(z, lam, values):
         lay = space.layout(z)
         m = _metrics_of(params, lay, goal.temperature, c, reverse)
-        j, g = _combined(goal, m, keys, values, rob)
+        j, g = _combined(goal, m, keys, values, None if rob is None else rob.measure)
         g = jnp.concatenate([g, space.launch_violations(lay)])
         return lagrangian(j, g, lam), (j, g)
 
@@ -352,61 +352,49 @@ def _limit_values(limits: dict) -> jnp.ndarray:
 
 
 def make_score(space: Space, params: Params, goal: Goal, limits: dict, rob: Robust | None = None):
-    """The hard-contact score of z: (J, g, Metrics (M,) with ``rob``). Without ``rob``
-    the run is ``simulate``'s (``_metrics``), so the score compiles only the map from
-    z to the layout; with it, one program of the M conditions, limit values as data."""
-    keys = tuple(limits)
-    values = _limit_values(limits)
-    if rob is None:
-
-        def nominal(z):
-            lay = _layout_of(z, space)
-            return _judged(params, lay, goal, keys, values, space.launch_violations(lay))
-
-        return nominal
-
-    @jax.jit
-    def score(z, values):
-        lay = space.layout(z)
-        return _scored(params, lay, goal, keys, values, space.launch_violations(lay), rob)
-
-    return lambda z: score(z, values)
+    """The hard-contact score of z: (J, g, Metrics (M,) with ``rob``) (``_judge``)."""
+    judge = _judge(params, goal, limits, space, rob)
+    return lambda z: judge(_layout_of(z, space))
 
 
 def make_layout_score(
     params: Params, goal: Goal, limits: dict, space: Space, rob: Robust | None = None
 ):
-    """The hard-contact score of a Layout: (J, g, Metrics); the knot times (with a
-    shaped launch) the space's. Without ``rob`` by ``simulate`` (``_metrics``); with it
-    one program of the conditions, limit values as data."""
-    keys = tuple(limits)
+    """The hard-contact score of a Layout: (J, g, Metrics) (``_judge``); the knot times
+    (with a shaped launch) the space's."""
     knots = np.asarray(space.knot_times) if "launch" in space.vary else None
-    values = _limit_values(limits)
+    judge = _judge(params, goal, limits, space, rob)
 
-    def arrays(lay: Layout):
+    def evaluate(lay: Layout):
         k_left, k_right, x, _, forces = (
             None if v is None else jnp.asarray(v, jnp.float64) for v in lay
         )
-        return Layout(k_left, k_right, x, knots, forces)
-
-    if rob is None:
-
-        def nominal(lay: Layout):
-            lay = arrays(lay)
-            return _judged(params, lay, goal, keys, values, space.launch_violations(lay))
-
-        return nominal
-
-    @jax.jit
-    def score(k_left, k_right, x, forces, values):
-        lay = Layout(k_left, k_right, x, knots, forces)
-        return _scored(params, lay, goal, keys, values, space.launch_violations(lay), rob)
-
-    def evaluate(lay: Layout):
-        a = arrays(lay)
-        return score(a.stiffness_left, a.stiffness_right, a.positions, a.knot_forces, values)
+        return judge(Layout(k_left, k_right, x, knots, forces))
 
     return evaluate
+
+
+def _judge(params: Params, goal: Goal, limits: dict, space: Space, rob: Robust | None):
+    """Layout → (J, g, Metrics) in ``params``' contact: one run by ``simulate``
+    (``_metrics``) or, with ``rob``, the M conditions in one vmapped program
+    (``_metrics_under``). Both take the layout and the values as data, so a score
+    compiles only z → Layout and the J and g of the metrics."""
+    keys, values = tuple(limits), _limit_values(limits)
+    measure = None if rob is None else rob.measure
+
+    def judge(lay: Layout):
+        if rob is None:
+            m = _metrics(apply(params, lay), goal.temperature)
+        else:
+            times = None if lay.knot_times is None else tuple(float(t) for t in lay.knot_times)
+            k_left, k_right, x, _, forces = lay
+            m = _metrics_under(
+                params, k_left, k_right, x, forces, rob.conditions, goal.temperature, times=times
+            )
+        j, g = _terms(goal, m, keys, values, measure)
+        return j, jnp.concatenate([g, space.launch_violations(lay)]), m
+
+    return judge
 
 
 def _layout_of(z, space: Space) -> Layout:
@@ -420,22 +408,9 @@ def _layout_program(z, space: Space) -> Layout:
     return space.layout(z)
 
 
-def _judged(params: Params, lay: Layout, goal: Goal, keys, values, launch_g):
-    """(J, g, Metrics) of ``lay`` in one run of ``params`` by ``simulate``."""
-    m = _metrics(apply(params, lay), goal.temperature)
-    j, g = _terms(goal, m, keys, values)
-    return j, jnp.concatenate([g, launch_g]), m
-
-
-@functools.partial(jax.jit, static_argnames=("goal", "keys"))
-def _terms(goal: Goal, m: mx.Metrics, keys, values):
-    return goal.value(m), violations(m, keys, values)
-
-
-def _scored(params: Params, lay: Layout, goal: Goal, keys, values, launch_g, rob):
-    m = _metrics_of(params, lay, goal.temperature, None if rob is None else rob.conditions)
-    j, g = _combined(goal, m, keys, values, rob)
-    return j, jnp.concatenate([g, launch_g]), m
+@functools.partial(jax.jit, static_argnames=("goal", "keys", "measure"))
+def _terms(goal: Goal, m: mx.Metrics, keys, values, measure):
+    return _combined(goal, m, keys, values, measure)
 
 
 @functools.partial(jax.jit, static_argnames=("times",))
@@ -658,7 +633,7 @@ def _candidate(
     if rob is not None:
         c = rob.conditions
         mc = _under_all(with_contact(params, "hard"), lay, goal.temperature, c, c.size)
-        j, g = _combined(goal, mc, keys, values, rob)
+        j, g = _combined(goal, mc, keys, values, rob.measure)
         g, status = np.asarray(g), max(status, _worst(mc))
         limited = s | _worst_values(mc, keys)
     constraint_rows = rows(limited, g, limits)

@@ -262,7 +262,7 @@ def test_a_robust_graded_layout_is_scored_over_conditions_built_one_by_one(tmp_p
     from sepjax import uncertainty as un
     from sepjax.case import prepare
     from sepjax.config import Config
-    from sepjax.integrate import rollout
+    from sepjax.integrate import simulate
 
     unc = '"uuv.speed" = "uniform:0.8:1.6"\n"gaskets.stiffness" = "relative_normal:0:0.1"\n'
     cfg = tmp_path / "case.toml"
@@ -291,7 +291,6 @@ def test_a_robust_graded_layout_is_scored_over_conditions_built_one_by_one(tmp_p
     base = Config.load(cfg, SHORT)  # the user's config: trim redone for each speed
     draws = un.draw(un.of_config(base), dz.SLOTS, 4, 0)  # the optimiser's draw; 3 slots used
     kl, kr = (np.asarray(g["layout"][k]) for k in ("stiffness_left", "stiffness_right"))
-    metrics = jax.jit(lambda p, tau: rollout(p, temperature=tau).metrics)
     j, clearance = [], []
     for v, f in zip(draws["uuv.speed"], draws["gaskets.stiffness"][:, :3]):
         p, _ = prepare(
@@ -301,7 +300,7 @@ def test_a_robust_graded_layout_is_scored_over_conditions_built_one_by_one(tmp_p
                 sim={"contact": "hard"},
             )
         )
-        m = metrics(p, goal.temperature)
+        m = simulate(p, temperature=goal.temperature).metrics  # not the run's vmapped program
         j.append(float(goal.value(m)))
         clearance.append(1e3 * float(m.min_clearance))
     assert g["table"]["objective"] == pytest.approx(np.mean(np.sort(j)[-1:]), rel=1e-12)
