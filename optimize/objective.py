@@ -133,7 +133,6 @@ def value_and_grad_z(z, count, bounds: dz.Bounds, params, obj: Objective):
     return t, g
 
 
-_terms_jit = jax.jit(terms)
 value_and_grad_jit = jax.jit(value_and_grad)
 
 
@@ -172,5 +171,10 @@ def _metrics(params, tau) -> Metrics:
 
 
 def evaluate(d: dz.Design, params, obj: Objective) -> Terms:
-    """J of one design, jitted (params decides the mode)."""
-    return _terms_jit(d, params, obj)
+    """J of one design (params decides the mode): its run by ``simulate`` (``_metrics``),
+    J and its parts from the metrics in one small program."""
+    p = dz.apply(params, d)
+    return _score_jit(_metrics(p, obj.temperature), d, p, obj)
+
+
+_score_jit = jax.jit(score)
