@@ -18,22 +18,19 @@
 # Case 1 varies the gasket stiffness at n = 20; Case 2 keeps n·k_e = 5e6 N/m and varies the count. `sepjax reproduce` runs all six in one hard-mode batch and checks each of the paper's findings; here we run it and look at the results.
 
 # %%
-import os
 import jax
 import numpy as np
 import matplotlib.pyplot as plt
 
 jax.config.update("jax_enable_x64", True)
 from sepjax import xla_cpu; xla_cpu.configure()  # before the first computation (README, Speed)
-SMALL = os.environ.get("SEPJAX_NOTEBOOK_SMALL") == "1"
-# The shortened case: 0.05 s of steady sailing, exit near 0.56 s, RK4 step 0.25 ms.
-SHORT = ["sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4"] if SMALL else []
 
 # %%
 from sepjax.commands import reproduce
 from sepjax.config import Config
 
-r = reproduce.run(Config.load(None, SHORT), progress=False)  # reproduce.write(folder, r): its files
+# The paper case in full (six runs in one batch; the tests run it at this size too).
+r = reproduce.run(Config.load(None), progress=False)  # reproduce.write(folder, r): its files
 for f in r.findings:
     print(f"{f['verdict']:>13s}  {f['claim']}")
 
