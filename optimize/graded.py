@@ -807,13 +807,18 @@ def run(
         h0, s0 = resume.goals
         search_steps = resume.search_steps
     else:
+        # The baseline with its layout written out per gasket, as every candidate's
+        # is: its runs share the candidates' programs (a scalar stiffness and no
+        # right-wall list would be other leaves, so other programs).
         ref = params if reference is None else reference[0]
+        ref = apply(ref, own_layout(ref))
         h0 = goal_for(ref, weight, vibration_weight, temperature, "hard")
         s0 = goal_for(ref, weight, vibration_weight, temperature, "smooth", tau=h0.temperature)
     if search_steps is None and shaped:  # a softer push may exit later than the baseline
         search_steps = params.sim.n_steps
     if search_steps is None:
-        exit_t = float(_metrics(full_hard, h0.temperature).exit_time)
+        own = apply(full_hard, Layout(k0, k0r, x0))
+        exit_t = float(_metrics(own, h0.temperature).exit_time)
         if rob is not None:  # the slowest exit over the conditions
             c = rob.conditions
             exits = _under_all(full_hard, Layout(k0, k0r, x0), h0.temperature, c, c.size)
