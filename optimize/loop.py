@@ -103,8 +103,8 @@ def prepare(
     n = int(refs[6])
 
     def obj(p, f):
-        values = jnp.tile(jnp.asarray(table.values), (w.size, 1)) if table.keys else ()  # (K, L)
-        return ob.Objective(w, p * ones, f * ones, tp * ones, tf * ones, table.keys, values)
+        values = np.tile(ob.limit_row(table.limits), (w.size, 1))  # (K, L)
+        return ob.Objective(w, p * ones, f * ones, tp * ones, tf * ones, values)
 
     def cut(p):
         return p.replace(sim=p.sim.replace(n_steps=n))
@@ -437,8 +437,7 @@ def verify(setup: Setup, designs):
                 float(np.asarray(v)[i])
                 for v in (o.weight, o.pitch_ref, o.load_ref, o.tau_pitch, o.tau_load)
             ),
-            o.limit_keys,
-            np.asarray(o.limit_values)[i] if o.limit_keys else (),
+            np.asarray(o.limit_values)[i],
         )
         rows.append(ob.evaluate(dz.Design(*(np.asarray(v) for v in d)), setup.hard, obj))
     return jax.tree_util.tree_map(lambda *a: np.stack([np.asarray(v) for v in a]), *rows)

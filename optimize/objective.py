@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from optimize import design as dz
-from optimize.constraints import violations
-from sepjax._pytree import Tree, pytree_dataclass, static
+from optimize.constraints import CONSTRAINTS, violations
+from sepjax._pytree import Tree, pytree_dataclass
 from sepjax.integrate import rollout, simulate
 from sepjax.keys import check
 from sepjax.metrics import Metrics
@@ -42,12 +42,14 @@ class Objective(Tree):
     load_ref: float
     tau_pitch: float
     tau_load: float
-    # The [design] limits (constraints.CONSTRAINTS): the keys static, so a run
-    # without limits compiles the program it always did; the values data (L,).
-    limit_keys: tuple = static(())
-    limit_values: object = ()
+    # The [design] limits' values (…, L) in LIMIT_KEYS' order, NaN where none is set:
+    # data, so a run with limits and one without share their compiled programs.
+    limit_values: object = None
 
     def __post_init__(self):
+        if self.limit_values is None:  # no limit, for each weight
+            rows = np.broadcast_to(limit_row({}), (*jnp.shape(self.weight), len(LIMIT_KEYS)))
+            object.__setattr__(self, "limit_values", rows.copy())
         if isinstance(self.weight, jax.core.Tracer):
             return
         w = np.asarray(self.weight)
@@ -56,6 +58,21 @@ class Objective(Tree):
     @property
     def temperature(self):
         return (self.tau_pitch, self.tau_load)
+
+    def limits(self, i: int | None = None) -> dict:
+        """{key: value} of the limits set (row ``i`` of a (K,)-batched Objective)."""
+        row = np.asarray(self.limit_values, np.float64)
+        row = row if i is None else row[i]
+        return {k: float(v) for k, v in zip(LIMIT_KEYS, row) if not np.isnan(v)}
+
+
+# Every [design] limit an Objective may carry, in CONSTRAINTS' order.
+LIMIT_KEYS = tuple(CONSTRAINTS)
+
+
+def limit_row(limits: dict) -> np.ndarray:
+    """(L,) values in LIMIT_KEYS' order of ``limits`` {key: value}, NaN where unset."""
+    return np.array([limits.get(k, np.nan) for k in LIMIT_KEYS], np.float64)
 
 
 class Terms(NamedTuple):
@@ -97,11 +114,12 @@ def score(m: Metrics, d: dz.Design, p, obj: Objective) -> Terms:
     """J and its parts from the metrics ``m`` of design ``d`` run on ``p``."""
     pitch, load = m.soft_pitch / obj.pitch_ref, m.soft_load / obj.load_ref
     pen = penalty(m, d, p)
-    worst = jnp.full((), -jnp.inf)
-    if obj.limit_keys:
-        g = violations(m, obj.limit_keys, obj.limit_values)
-        pen = pen + PENALTY * jnp.sum(jax.nn.relu(g) ** 2)
-        worst = jnp.max(g)
+    values = jnp.asarray(obj.limit_values)
+    given = ~jnp.isnan(values)
+    # An unset limit adds exactly 0 to the penalty and −inf to the worst violation.
+    g = jnp.where(given, violations(m, LIMIT_KEYS, jnp.where(given, values, 0.0)), -jnp.inf)
+    pen = pen + PENALTY * jnp.sum(jax.nn.relu(g) ** 2)
+    worst = jnp.max(g)
     return Terms(combine(obj.weight, pitch, load, pen), pitch, load, pen, m, worst)
 
 

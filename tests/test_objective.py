@@ -103,6 +103,28 @@ def test_penalties_grow_with_negative_clearance_and_a_gasket_past_the_exit(short
     assert float(out) > 0  # 0.1 + 19 × 0.2 m is past the 3.4866 m tube
 
 
+def test_limits_are_data_an_unset_one_adds_nothing_and_a_broken_one_its_square(short_params):
+    """An Objective with [design] limits has the pytree of one without (the values are
+    data, NaN where unset), so the optimiser's programs serve both; an unset limit adds
+    exactly 0 to the penalty, a broken one PENALTY x its squared normalised violation."""
+    free = ob.Objective(0.5, 1.0, 1.0, 1.0, 1.0)
+    limited = ob.Objective(0.5, 1.0, 1.0, 1.0, 1.0, ob.limit_row({"min_clearance_mm": 30.0}))
+    assert jax.tree_util.tree_structure(free) == jax.tree_util.tree_structure(limited)
+    assert [np.shape(a) for a in jax.tree_util.tree_leaves(free)] == [
+        np.shape(a) for a in jax.tree_util.tree_leaves(limited)
+    ]
+    assert limited.limits() == {"min_clearance_mm": 30.0} and free.limits() == {}
+    p = ob.with_mode(short_params, "hard")
+    d = dz.of_params(p)
+    m = integrate.simulate(dz.apply(p, d)).metrics
+    a, b = ob.score(m, d, p, free), ob.score(m, d, p, limited)
+    assert float(a.penalty) == float(ob.penalty(m, d, p)) and float(a.violation) == -np.inf
+    g = (30.0 - 1e3 * float(m.min_clearance)) / 30.0
+    assert g > 0  # the default layout keeps about 18 mm
+    assert float(b.violation) == pytest.approx(g, rel=1e-12)
+    assert float(b.penalty - a.penalty) == pytest.approx(ob.PENALTY * g**2, rel=1e-12)
+
+
 def test_objective_weight_is_validated():
     with pytest.raises(ValueError, match=r"weight = 1\.5: must be in \[0, 1\]"):
         ob.Objective(1.5, 1.0, 1.0, 1.0, 1.0)

@@ -60,16 +60,14 @@ def conclude(s, setup, state, interrupted):
             file=sys.stderr,
         )
     best_smooth = loop.designs_of(state.best_z, state.count, setup.bounds)
-    keys = setup.obj_hard.limit_keys
     results = []
     for i, w in enumerate(s["weights"]):
         k, n, sp = (float(v) for v in designs[i])
         params = dz.apply(setup.hard, dz.Design(k, n, sp))
         summary = metrics_row(winners, i, params)
         m = mx.Metrics(*(np.asarray(v)[i] for v in winners.metrics))
-        values = np.asarray(setup.obj_hard.limit_values)[i] if keys else ()
-        limits = dict(zip(keys, (float(v) for v in values)))
-        g = np.asarray(violations(m, keys, values))
+        limits = setup.obj_hard.limits(i)
+        g = np.asarray(violations(m, tuple(limits), tuple(limits.values())))
         results.append(
             {
                 "weight": float(w),
