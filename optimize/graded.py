@@ -796,6 +796,10 @@ def run(
         *(knots_for(params, table) if shaped else ((), 0.0, None, False)),
     )
     full_hard = with_contact(params, "hard")
+    # The config's own layout written out per gasket, as every candidate's is: its
+    # runs share the candidates' programs (a scalar stiffness and no right-wall list
+    # would be other leaves, so other programs).
+    own = apply(params, Layout(k0, k0r, x0))
     if resume is not None:
         check(
             "--resume",
@@ -807,18 +811,13 @@ def run(
         h0, s0 = resume.goals
         search_steps = resume.search_steps
     else:
-        # The baseline with its layout written out per gasket, as every candidate's
-        # is: its runs share the candidates' programs (a scalar stiffness and no
-        # right-wall list would be other leaves, so other programs).
-        ref = params if reference is None else reference[0]
-        ref = apply(ref, own_layout(ref))
+        ref = own if reference is None else apply(reference[0], own_layout(reference[0]))
         h0 = goal_for(ref, weight, vibration_weight, temperature, "hard")
         s0 = goal_for(ref, weight, vibration_weight, temperature, "smooth", tau=h0.temperature)
     if search_steps is None and shaped:  # a softer push may exit later than the baseline
         search_steps = params.sim.n_steps
     if search_steps is None:
-        own = apply(full_hard, Layout(k0, k0r, x0))
-        exit_t = float(_metrics(own, h0.temperature).exit_time)
+        exit_t = float(_metrics(with_contact(own, "hard"), h0.temperature).exit_time)
         if rob is not None:  # the slowest exit over the conditions
             c = rob.conditions
             exits = _under_all(full_hard, Layout(k0, k0r, x0), h0.temperature, c, c.size)

@@ -171,28 +171,27 @@ def baseline(
     check("temperature", temperature, 0 < temperature <= 1, "in (0, 1]")
     Objective(weight, 1.0, 1.0, 1.0, 1.0)  # checks the weight before a run
     d0 = dz.of_params(params)
-    m = _metrics(dz.apply(with_mode(params, "smooth", relaxed_count), d0), (1.0, 1.0))
+    m = simulate(
+        dz.apply(with_mode(params, "smooth", relaxed_count), d0), temperature=(1.0, 1.0)
+    ).metrics
     if not (np.isfinite(m.nonfinite_time) is np.False_ or np.isnan(m.nonfinite_time)):
         raise ValueError("baseline design: the rollout went non-finite; check sim.dt")
     if not float(m.stage2_duration) > 0:
         raise ValueError("baseline design: no stage 2 within sim.duration (launch.time too late)")
     tau_p = temperature * max(float(m.pitch_sub), 1e-9)
     tau_f = temperature * max(float(m.peak_load), 1e-9)
-    m = _metrics(dz.apply(with_mode(params, contact, relaxed_count), d0), (tau_p, tau_f))
+    m = simulate(
+        dz.apply(with_mode(params, contact, relaxed_count), d0), temperature=(tau_p, tau_f)
+    ).metrics
     return Objective(weight, float(m.soft_pitch), float(m.soft_load), tau_p, tau_f)
 
 
-def _metrics(params, tau) -> Metrics:
-    """The metrics of one run by ``simulate``: its programs take every value and the
-    run length as data, so each case's baselines share them with its other runs."""
-    return simulate(params, temperature=tau).metrics
-
-
 def evaluate(d: dz.Design, params, obj: Objective) -> Terms:
-    """J of one design (params decides the mode): its run by ``simulate`` (``_metrics``),
-    J and its parts from the metrics in one small program."""
+    """J of one design (params decides the mode): its run by ``simulate`` (whose
+    programs every run of the case shares), J and its parts from the metrics in one
+    small program."""
     p = dz.apply(params, d)
-    return _score_jit(_metrics(p, obj.temperature), d, p, obj)
+    return _score_jit(simulate(p, temperature=obj.temperature).metrics, d, p, obj)
 
 
 _score_jit = jax.jit(score)

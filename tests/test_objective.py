@@ -120,7 +120,7 @@ def test_limits_are_data_an_unset_one_adds_nothing_and_a_broken_one_its_square(s
     a, b = ob.score(m, d, p, free), ob.score(m, d, p, limited)
     assert float(a.penalty) == float(ob.penalty(m, d, p)) and float(a.violation) == -np.inf
     g = (30.0 - 1e3 * float(m.min_clearance)) / 30.0
-    assert g > 0  # the default layout keeps about 18 mm
+    assert g > 0  # the short case's own layout keeps 12.4 mm
     assert float(b.violation) == pytest.approx(g, rel=1e-12)
     assert float(b.penalty - a.penalty) == pytest.approx(ob.PENALTY * g**2, rel=1e-12)
 
