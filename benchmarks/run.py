@@ -66,9 +66,15 @@ def median_time(fn, repeat):
     return statistics.median(timed(fn)[0] for _ in range(repeat))
 
 
+# The rows are smooth contact unless they say hard: the package's default became hard
+# contact (issue 34), and this table's rows and targets were written for smooth.
+SMOOTH = 'sim.contact="smooth"'
+
+
 def params_for(*overrides, peer=True):
-    """The default case's Params under PEER_CASE (``peer``) and ``overrides``."""
-    return prepare(Config.load(None, [*(PEER_CASE if peer else ()), *overrides]))[0]
+    """The default case's Params in smooth contact, under PEER_CASE (``peer``) and
+    ``overrides``."""
+    return prepare(Config.load(None, [SMOOTH, *(PEER_CASE if peer else ()), *overrides]))[0]
 
 
 def q_error(y, ref):

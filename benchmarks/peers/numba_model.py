@@ -1,8 +1,11 @@
-"""The smooth-mode separation model as scalar numba code: a fixed-step RK4 loop.
+"""The separation model as scalar numba code: a fixed-step RK4 loop.
 
 The same equations as ``sepjax.dynamics`` (MODEL.md §4–5, §7), written the
 way a careful user would write them for numba: one flat parameter vector,
 loops over the gasket slots and the quadrature nodes, per-step switches.
+Either contact mode, as ``params.sim.contact`` says (``HARD`` in the vector):
+hard contact's unit steps and clamp, or smooth contact's logistic steps and
+softplus-rounded clamp (``sepjax.geometry.step`` and ``clamp``).
 It has no metrics, no added mass and no nose lift: it is sepjax's model
 under ``benchmarks.peers.PEER_CASE``, and serves there as a speed and
 accuracy peer.
@@ -47,12 +50,13 @@ from numba import njit
     FIRST,
     SPACING,
     COUNT,
+    HARD,
     NP,
-) = range(31)
+) = range(32)
 
 
 def pack(params):
-    """(P, cl, cd, cm, nodes, weights) for one concrete sepjax Params (smooth mode)."""
+    """(P, cl, cd, cm, nodes, weights, nmax) for one concrete sepjax Params (either contact mode)."""
     u, s, t, g, la, e = (
         params.uuv,
         params.sub,
@@ -93,6 +97,7 @@ def pack(params):
         FIRST: g.first,
         SPACING: g.spacing,
         COUNT: g.count,
+        HARD: 0.0 if params.sim.smooth else 1.0,
     }
     for k, v in vals.items():
         p[k] = float(np.asarray(v))
@@ -116,6 +121,23 @@ def _sig(x):
 @njit(cache=True)
 def _softplus(x):
     return max(x, 0.0) + math.log1p(math.exp(-abs(x)))
+
+
+@njit(cache=True)
+def _step(z, width, hard):
+    """sepjax.geometry.step: H(z) in hard contact, σ(z/width) in smooth."""
+    if hard:
+        return 1.0 if z > 0.0 else 0.0
+    return _sig(z / width)
+
+
+@njit(cache=True)
+def _clamp(x, lo, hi, width, hard):
+    """sepjax.geometry.clamp: clip in hard contact, the softplus-rounded clamp in smooth."""
+    if hard:
+        return min(max(x, lo), hi)
+    x = lo + width * _softplus((x - lo) / width)
+    return hi - width * _softplus((hi - x) / width)
 
 
 @njit(cache=True)
@@ -174,6 +196,7 @@ def rhs(y, locked, thrust, latched, p, cl, cd, cm, nodes, weights, nmax):
     c2, s2 = math.cos(eta2), math.sin(eta2)
     t2 = s2 / c2
     le = p[RLA] - p[RS] + p[D0]
+    hard = p[HARD] > 0.5
     fyc, msub, muuv = 0.0, 0.0, 0.0
     if not latched:
         for i in range(nmax):
@@ -186,10 +209,10 @@ def rhs(y, locked, thrust, latched, p, cl, cd, cm, nodes, weights, nmax):
             dr = le - p[RLA] - ys - rise + p[RS] / c2
             along = (xi - xs) / c2
             xl, xr = along + p[RS] * t2, along - p[RS] * t2
-            onl = _sig((xl + p[L1]) / p[EPSX]) * _sig((p[L2] - xl) / p[EPSX])
-            onr = _sig((xr + p[L1]) / p[EPSX]) * _sig((p[L2] - xr) / p[EPSX])
-            fl = p[KE] * wi * onl * _sig(dl / p[EPSD]) * dl
-            fr = p[KE] * wi * onr * _sig(dr / p[EPSD]) * dr
+            onl = _step(xl + p[L1], p[EPSX], hard) * _step(p[L2] - xl, p[EPSX], hard)
+            onr = _step(xr + p[L1], p[EPSX], hard) * _step(p[L2] - xr, p[EPSX], hard)
+            fl = p[KE] * wi * onl * _step(dl, p[EPSD], hard) * dl
+            fr = p[KE] * wi * onr * _step(dr, p[EPSD], hard) * dr
             fy = fr - fl
             fyc += fy
             msub += (xi - xs) * fy
@@ -205,8 +228,7 @@ def rhs(y, locked, thrust, latched, p, cl, cd, cm, nodes, weights, nmax):
     e1 = (mu_ + muuv + tmu) / p[JU]
     raw = (p[LLA] - xs) / c2
     w = p[EPSX]
-    xe = -p[L1] + w * _softplus((raw + p[L1]) / w)
-    xe = p[L2] - w * _softplus((p[L2] - xe) / w)
+    xe = _clamp(raw, -p[L1], p[L2], w, hard)
     pbx, pby = p[XLA] - ys, p[YLA] + xs
     vx = ub + w1 * (-pby) - y[10]
     vy = wb + w1 * pbx + y[9]
@@ -224,7 +246,7 @@ def rhs(y, locked, thrust, latched, p, cl, cd, cm, nodes, weights, nmax):
         hmom += weights[k] * xi * nn
     normal *= half
     hmom *= half
-    expo = _sig((p[L2] - raw) / w)
+    expo = _step(p[L2] - raw, w, hard)
     axial = -0.5 * p[RHO] * p[CDX] * area * uu * abs(uu) * expo
     hx, hy = axial * exx + normal * eyx, axial * exy + normal * eyy
     if p[FLOOD] > 0.5:
