@@ -291,12 +291,15 @@ def test_a_robust_graded_layout_is_scored_over_conditions_built_one_by_one(tmp_p
     base = Config.load(cfg, SHORT)  # the user's config: trim redone for each speed
     draws = un.draw(un.of_config(base), dz.SLOTS, 4, 0)  # the optimiser's draw; 3 slots used
     kl, kr = (np.asarray(g["layout"][k]) for k in ("stiffness_left", "stiffness_right"))
+    # the positions written out too: the Params of the optimiser's hard runs (one program)
+    x = list(g["layout"]["positions"])
     j, clearance = [], []
     for v, f in zip(draws["uuv.speed"], draws["gaskets.stiffness"][:, :3]):
+        layout = {"stiffness": list(kl * (1 + f)), "stiffness_right": list(kr * (1 + f))}
         p, _ = prepare(
             base.with_values(
                 uuv={"speed": float(v)},
-                gaskets={"stiffness": list(kl * (1 + f)), "stiffness_right": list(kr * (1 + f))},
+                gaskets=layout | {"positions": x},
                 sim={"contact": "hard"},
             )
         )
