@@ -342,6 +342,24 @@ def main():
         f"numba: first call {res['numba_compile_s']:.2f} s, {res['numba_forward_s']:.3f} s, "
         f"error {res['numba_error_q']:.2e}, differs from sepjax by {res['numba_vs_sepjax_q']:.1e}"
     )
+    # the same loop in hard contact, against sepjax's hard row
+    packed_h = nm.pack(ph)
+
+    def numba_hard_run():
+        return nm.rollout(y0, dt, n_steps, k0, k1, 10, *packed_h)
+
+    _, y_nbh = timed(numba_hard_run)
+    res["numba_forward_hard_s"] = median_time(numba_hard_run, rep)
+    res["numba_vs_sepjax_hard_q"] = q_error(y_nbh, np.asarray(simulate(ph).trajectory.y))
+    if res["numba_vs_sepjax_hard_q"] > 1e-9:
+        raise SystemExit(
+            f"the numba loop differs from sepjax in hard contact by "
+            f"{res['numba_vs_sepjax_hard_q']:.2e}"
+        )
+    print(
+        f"numba, hard contact: {res['numba_forward_hard_s']:.3f} s, differs from sepjax by "
+        f"{res['numba_vs_sepjax_hard_q']:.1e}"
+    )
 
     # scipy, with the numba RHS and with the same RHS as plain Python
     from benchmarks.peers import adaptive
@@ -424,6 +442,7 @@ def table(r):
         ),
         ("sepjax J + gradient", r["gradient_s"], None, r["grad_compile_s"]),
         ("numba RK4 loop", r["numba_forward_s"], r["numba_error_q"], r["numba_compile_s"]),
+        ("numba RK4 loop, hard", r["numba_forward_hard_s"], None, None),
         ("scipy RK45 (numba RHS)", r["scipy_forward_s"], r["scipy_error_q"], None),
         (
             "scipy RK45 (Python RHS)",
