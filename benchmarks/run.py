@@ -326,36 +326,31 @@ def main():
     dt = float(p.sim.dt)
     k0, k1 = round(float(p.launch.time) / dt), round(float(p.launch.time + p.launch.duration) / dt)
 
-    def numba_run():
-        return nm.rollout(y0, dt, n_steps, k0, k1, 10, *packed)
+    def numba_loop(q, key):
+        """The numba loop on ``q``: (first call s, median s, its samples); its q error
+        against sepjax's run of ``q`` goes to ``res[key]`` and stops the run past 1e-9."""
+        packed_q = nm.pack(q)
 
-    res["numba_compile_s"], y_nb = timed(numba_run)
-    res["numba_forward_s"] = median_time(numba_run, rep)
+        def run():
+            return nm.rollout(y0, dt, n_steps, k0, k1, 10, *packed_q)
+
+        first, y = timed(run)
+        res[key] = differs = q_error(y, np.asarray(simulate(q).trajectory.y))
+        if differs > 1e-9:
+            raise SystemExit(
+                f"the numba loop differs from sepjax by {differs:.2e} ({key}): "
+                "it no longer integrates sepjax's equations under PEER_CASE"
+            )
+        return first, median_time(run, rep), y
+
+    res["numba_compile_s"], res["numba_forward_s"], y_nb = numba_loop(p, "numba_vs_sepjax_q")
     res["numba_error_q"] = q_error(y_nb, ref)
-    res["numba_vs_sepjax_q"] = q_error(y_nb, np.asarray(simulate(p).trajectory.y))
-    if res["numba_vs_sepjax_q"] > 1e-9:
-        raise SystemExit(
-            f"the numba loop differs from sepjax by {res['numba_vs_sepjax_q']:.2e}: "
-            "it no longer integrates sepjax's equations under PEER_CASE"
-        )
     print(
         f"numba: first call {res['numba_compile_s']:.2f} s, {res['numba_forward_s']:.3f} s, "
         f"error {res['numba_error_q']:.2e}, differs from sepjax by {res['numba_vs_sepjax_q']:.1e}"
     )
     # the same loop in hard contact, against sepjax's hard row
-    packed_h = nm.pack(ph)
-
-    def numba_hard_run():
-        return nm.rollout(y0, dt, n_steps, k0, k1, 10, *packed_h)
-
-    _, y_nbh = timed(numba_hard_run)
-    res["numba_forward_hard_s"] = median_time(numba_hard_run, rep)
-    res["numba_vs_sepjax_hard_q"] = q_error(y_nbh, np.asarray(simulate(ph).trajectory.y))
-    if res["numba_vs_sepjax_hard_q"] > 1e-9:
-        raise SystemExit(
-            f"the numba loop differs from sepjax in hard contact by "
-            f"{res['numba_vs_sepjax_hard_q']:.2e}"
-        )
+    _, res["numba_forward_hard_s"], _ = numba_loop(ph, "numba_vs_sepjax_hard_q")
     print(
         f"numba, hard contact: {res['numba_forward_hard_s']:.3f} s, differs from sepjax by "
         f"{res['numba_vs_sepjax_hard_q']:.1e}"
