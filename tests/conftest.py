@@ -8,9 +8,17 @@ os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="sepj
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 # Two xdist workers share two cores: XLA:CPU's own thread pool in each would only
 # contend with the other worker (about 10 % less CPU time measured on the robust,
-# sensitivity and objective tests). The kernels and subprocesses inherit it.
+# sensitivity and objective tests). This suite is mostly compilation, and XLA:CPU's
+# fusion emitters take each fused kernel through its own MLIR pipeline: its older
+# emitters compile a rollout about 40 % faster and run it at about the same speed,
+# so the whole suite took 6:17 against 8:37 here (benchmarks/RESULTS.md, "The
+# suite on XLA:CPU's older emitters"). Results agree to rounding: test_xla_cpu
+# starts a child on the default emitters (the commands' path) and compares its
+# rollout with this process's to 1e-12. The kernels and subprocesses inherit it.
+# Every entry must start with "--": XLA silently drops whatever follows one that
+# does not.
 os.environ.setdefault(
-    "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false --xla_cpu_use_fusion_emitters=false"
 )
 
 # XLA:CPU's small-loop path (sepjax.xla_cpu) makes a run 2–5 × faster but compiles
