@@ -7,8 +7,9 @@ reads XLA_FLAGS once per process), cache off, the settings interleaved round
 by round. A child times, on the default case: ``simulate`` in smooth and hard
 contact (first call, trim and compile included; median rerun), the uniform J
 with its 3-tangent gradient (``objective.value_and_grad_jit``: compile, run)
-and the reverse-mode gradient of a J of the 20 per-gasket stiffnesses (compile,
-run). benchmarks/RESULTS.md, "The suite on XLA:CPU's older emitters".
+the reverse-mode gradient of a J of the 20 per-gasket stiffnesses (compile,
+run) and a vmapped batch of 64 smooth rollouts on one device (first call,
+median rerun, as rollouts/s). benchmarks/RESULTS.md, "The suite on XLA:CPU's older emitters".
 """
 
 from __future__ import annotations
@@ -84,6 +85,13 @@ def child(commands: bool) -> dict:
     rev = jax.jit(jax.value_and_grad(j)).lower(x).compile()
     out["reverse_compile_s"] = time.perf_counter() - t
     out["reverse_s"] = median(lambda: rev(x)[1], 3)
+    from sepjax import batch
+
+    stacked = batch.stack([params(f"gaskets.stiffness={5e5 * (1 + i / 128)}") for i in range(64)])
+    t = time.perf_counter()
+    jax.block_until_ready(batch.evaluate(stacked, chunk=64).status)
+    out["batch64_first_s"] = time.perf_counter() - t
+    out["batch64_rollouts_per_s"] = 64 / median(lambda: batch.evaluate(stacked, chunk=64).status, 3)
     return out
 
 
