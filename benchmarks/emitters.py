@@ -9,7 +9,9 @@ contact (first call, trim and compile included; median rerun), the uniform J
 with its 3-tangent gradient (``objective.value_and_grad_jit``: compile, run)
 the reverse-mode gradient of a J of the 20 per-gasket stiffnesses (compile,
 run) and a vmapped batch of 64 smooth rollouts on one device (first call,
-median rerun, as rollouts/s). benchmarks/RESULTS.md, "The suite on XLA:CPU's older emitters".
+median rerun, as rollouts/s). A child whose small-loop path is not as its
+setting asks stops the run. benchmarks/RESULTS.md, "The suite on XLA:CPU's
+older emitters".
 """
 
 from __future__ import annotations
@@ -87,7 +89,8 @@ def child(commands: bool) -> dict:
     out["reverse_s"] = median(lambda: rev(x)[1], 3)
     from sepjax import batch
 
-    stacked = batch.stack([params(f"gaskets.stiffness={5e5 * (1 + i / 128)}") for i in range(64)])
+    stiffness = (f"gaskets.stiffness={5e5 * (1 + i / 128)}" for i in range(64))
+    stacked = batch.stack([params(k, 'sim.contact="smooth"') for k in stiffness])
     t = time.perf_counter()
     jax.block_until_ready(batch.evaluate(stacked, chunk=64).status)
     out["batch64_first_s"] = time.perf_counter() - t
@@ -111,8 +114,13 @@ def main():
             if extra:
                 env["XLA_FLAGS"] = extra
             argv = [sys.executable, __file__, "--child", "commands" if commands else "default"]
-            r = subprocess.run(argv, env=env, capture_output=True, text=True, check=True)
-            rows[name].append(json.loads(r.stdout.strip().splitlines()[-1]))
+            r = subprocess.run(argv, env=env, capture_output=True, text=True)
+            if r.returncode != 0:
+                sys.exit(f"{name}: the child failed:\n{r.stderr[-3000:]}")
+            row = json.loads(r.stdout.strip().splitlines()[-1])
+            if row["small_loops"] != commands:  # the flags took effect, or did not
+                sys.exit(f"{name}: small_loops_active() = {row['small_loops']}")
+            rows[name].append(row)
             print(name, {k: round(v, 3) for k, v in rows[name][-1].items() if k != "small_loops"})
     if a.json:
         a.json.write_text(json.dumps(rows, indent=1) + "\n")

@@ -9,12 +9,14 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 # Two xdist workers share two cores: XLA:CPU's own thread pool in each would only
 # contend with the other worker (about 10 % less CPU time measured on the robust,
 # sensitivity and objective tests). This suite is mostly compilation, and XLA:CPU's
-# fusion emitters take each fused kernel through its own MLIR pipeline: its older
-# emitters compile a rollout about 40 % faster and run it at about the same speed,
-# so the whole suite took 6:17 against 8:37 here (benchmarks/RESULTS.md, "The
-# suite on XLA:CPU's older emitters"). Results agree to rounding: test_xla_cpu
-# starts a child on the default emitters (the commands' path) and compares its
-# rollout with this process's to 1e-12. The kernels and subprocesses inherit it.
+# fusion emitters take each fused kernel through its own MLIR pipeline. Its older
+# emitters compile a rollout in about 40 % less time (2.44 s against 1.44 s; a
+# rerun 0.026 s against 0.023 s), and the whole suite in 27 % less (6:17
+# against 8:37 here; benchmarks/RESULTS.md, "The suite on XLA:CPU's older
+# emitters"). Results agree to rounding: test_xla_cpu starts a child on the
+# commands' path, which keeps the default emitters, and compares its rollout with
+# this process's to 1e-12. The notebook kernels and most subprocesses inherit
+# these flags; that child and test_batch's sharded one set their own.
 # Every entry must start with "--": XLA silently drops whatever follows one that
 # does not.
 os.environ.setdefault(
