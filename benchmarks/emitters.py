@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -40,10 +41,11 @@ def child(commands: bool) -> dict:
         xla_cpu.configure()
     import jax
     import jax.numpy as jnp
-    import numpy as np
 
     jax.config.update("jax_enable_x64", True)
     jax.config.update("jax_enable_compilation_cache", False)
+    from gradient import timed  # benchmarks/gradient.py, beside this script
+
     from optimize import design as dz
     from optimize import objective as ob
     from sepjax.case import prepare
@@ -54,19 +56,12 @@ def child(commands: bool) -> dict:
         return prepare(Config.load(None, list(over)))[0]
 
     def median(fn, n=5):
-        ts = []
-        for _ in range(n):
-            t = time.perf_counter()
-            jax.block_until_ready(fn())
-            ts.append(time.perf_counter() - t)
-        return float(np.median(ts))
+        return statistics.median(timed(fn) for _ in range(n))
 
     out: dict = {"small_loops": xla_cpu.small_loops_active()}
     for mode in ("smooth", "hard"):
         p = params(f'sim.contact="{mode}"')
-        t = time.perf_counter()
-        jax.block_until_ready(simulate(p).metrics.pitch_sub)
-        out[f"simulate_{mode}_first_s"] = time.perf_counter() - t
+        out[f"simulate_{mode}_first_s"] = timed(lambda p=p: simulate(p).metrics.pitch_sub)
         out[f"simulate_{mode}_s"] = median(lambda p=p: simulate(p).metrics.pitch_sub)
     p = params('sim.contact="hard"')
     obj, smooth = ob.baseline(p, 0.5), ob.with_mode(p, "smooth")
@@ -91,9 +86,7 @@ def child(commands: bool) -> dict:
 
     stiffness = (f"gaskets.stiffness={5e5 * (1 + i / 128)}" for i in range(64))
     stacked = batch.stack([params(k, 'sim.contact="smooth"') for k in stiffness])
-    t = time.perf_counter()
-    jax.block_until_ready(batch.evaluate(stacked, chunk=64).status)
-    out["batch64_first_s"] = time.perf_counter() - t
+    out["batch64_first_s"] = timed(lambda: batch.evaluate(stacked, chunk=64).status)
     out["batch64_rollouts_per_s"] = 64 / median(lambda: batch.evaluate(stacked, chunk=64).status, 3)
     return out
 
