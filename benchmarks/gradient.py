@@ -2,15 +2,17 @@
 
 Not a test. In one process: the smooth forward rollout, J's gradient in
 forward mode (3 tangents as ``--evaluate`` takes it; 2 at a fixed count as the
-optimiser does) and in reverse mode through the checkpointed scan; compile times and medians. With --rss each case also runs
+optimiser does) and in reverse mode through the checkpointed scan, with respect to
+the design and to each gasket slot's stiffness; compile times and medians. With --rss each case also runs
 alone in a fresh process that reports its peak resident memory (compile and
 run; the baseline's J is compiled in each process too):
-    python benchmarks/gradient.py [--repeat N] [--rss] [--xla-default]
+    python benchmarks/gradient.py [--repeat N] [--rss] [--xla-default] [--json PATH]
 
 On the commands' XLA:CPU path (``sepjax.xla_cpu``) unless --xla-default.
 """
 
 import argparse
+import json
 import resource
 import statistics
 import subprocess
@@ -56,6 +58,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--rss", action="store_true")
     ap.add_argument("--only", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--json", help="write the rows here too")
     ap.add_argument(
         "--xla-default",
         action="store_true",
@@ -71,6 +74,15 @@ def main():
     d = dz.Design(*(jnp.asarray(getattr(d, k)) for k in dz.NAMES))
     exact = ob.with_mode(base, "smooth", relaxed_count=False)
     bounds = dz.Bounds.for_params(base)
+
+    def stiffnesses(d):
+        return d.stiffness * jnp.ones(params.gaskets.max_count)
+
+    def per_gasket(k, d):
+        p = dz.apply(params, d)
+        p = p.replace(gaskets=p.gaskets.replace(stiffness=k))
+        return ob.score(rollout(p, temperature=obj.temperature).metrics, d, p, obj).objective
+
     cases = {
         "forward rollout (trajectory + metrics)": jax.jit(lambda d: rollout(dz.apply(params, d))),
         "J only": jax.jit(lambda d: ob.terms(d, params, obj).objective),
@@ -85,6 +97,10 @@ def main():
         ),
         "J + gradient, reverse mode (jax.grad)": jax.jit(
             jax.value_and_grad(lambda d: ob.terms(d, params, obj).objective)
+        ),
+        # issue 31's case: ∂J/∂k of every gasket slot (the stiffness as a vector)
+        "J + gradient, reverse mode, per gasket": jax.jit(
+            lambda d: jax.value_and_grad(per_gasket)(stiffnesses(d), d)
         ),
     }
     if args.only is not None:
@@ -102,9 +118,16 @@ def main():
             row[2].append(timed(compiled[row[0]], d))
     fwd = statistics.median(rows[0][2])
     print(f"{'case':42s} {'compile s':>9s} {'median s':>9s} {'× forward':>9s} {'peak RSS MB':>11s}")
+    out = []
     for name, c, ts, mem in rows:
         m = statistics.median(ts)
         print(f"{name:42s} {c:9.2f} {m:9.3f} {m / fwd:9.2f} {mem:11.0f}")
+        out.append({"case": name, "compile_s": c, "median_s": m, "times_s": ts, "peak_rss_mb": mem})
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(
+                {"xla_default": args.xla_default, "repeat": args.repeat, "rows": out}, f, indent=1
+            )
 
 
 if __name__ == "__main__":

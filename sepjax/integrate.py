@@ -9,7 +9,6 @@ optional progress bar); batches are compiled in ``batch``, gradients in
 
 from __future__ import annotations
 
-import functools
 from typing import TYPE_CHECKING, NamedTuple
 
 import jax
@@ -215,13 +214,22 @@ def _start(params: Params, y0) -> Carry:
     return jax.tree_util.tree_map(typed, carry)
 
 
-@functools.partial(jax.checkpoint, static_argnums=(3,))
+# Each step is rematerialised under reverse mode: a gradient stores its carry (0.8 KB
+# with 20 gasket slots, 1.1 KB with 40) rather than the RK4 stages' intermediates
+# (about 39 KB a step with 40 slots) and recomputes one step at a time. A
+# checkpoint per block of sim.save_every steps stored fewer carries, but its
+# backward pass wrote, copied and read back every block's intermediates, and the
+# default case's reverse-mode gradient ran 2.7 x slower with the same stages
+# (benchmarks/RESULTS.md, "Reverse mode: a checkpoint per step").
+_checkpointed_step = jax.checkpoint(_step, static_argnums=(3,))
+
+
 def _block(carry: Carry, params: Params, temperature, form: Form) -> Carry:
     """``sim.save_every`` steps from ``carry``: one scan, so the compiled program
     holds one copy of the RK4 step (it dominates the compile time)."""
 
     def one(c, _):
-        return _step(c, params, temperature, form), None
+        return _checkpointed_step(c, params, temperature, form), None
 
     return jax.lax.scan(one, carry, None, params.sim.save_every)[0]
 
@@ -256,9 +264,9 @@ def rollout(
     τ_F [N]) of the smooth maxima in the metrics (default
     ``metrics.DEFAULT_TEMPERATURE``).
 
-    Reverse-mode memory is bounded: each block of ``sim.save_every`` steps is
-    rematerialised (``jax.checkpoint``), so a gradient stores one carry per
-    saved sample rather than every RK4 stage of every step.
+    Reverse-mode memory is bounded: each step is rematerialised
+    (``jax.checkpoint``), so a gradient stores one carry per step (about 1 KB)
+    rather than every RK4 stage's intermediates.
 
     With ``branch`` each step evaluates only its own stage's equations (a
     ``lax.cond``): ``simulate`` ran 4–25 % faster with it (benchmarks/RESULTS.md).
@@ -266,12 +274,12 @@ def rollout(
     default select form is the faster there. The results agree to rounding.
 
     ``unroll=False`` loops over each step's four RK4 stages (``rk4_step``): the
-    program holds one vector field instead of four. A derivative then compiles
-    1.4–3 × faster and, on the commands' XLA:CPU path, runs 1.4–1.7 × slower; a
-    plain run is up to 4.7 × slower (benchmarks/RESULTS.md).
-    ``unroll=None`` (``default_unroll``, $SEPJAX_RK4) loops where ``params`` or
-    ``y0`` are being differentiated inside the traced function and writes the
-    stages out otherwise.
+    program holds one vector field instead of four. A forward-mode derivative
+    then compiles about 3 × faster and, on the commands' XLA:CPU path, runs
+    1.4–1.7 × slower; a reverse-mode one runs 2.1 × slower; a plain run is up to
+    4.7 × slower (benchmarks/RESULTS.md). ``unroll=None`` (``default_unroll``,
+    $SEPJAX_RK4) loops where ``params`` or ``y0`` carry forward-mode tangents
+    inside the traced function and writes the stages out otherwise.
     """
     unroll = default_unroll((params, y0)) if unroll is None else unroll
     y0 = initial_state(params) if y0 is None else y0

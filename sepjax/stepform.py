@@ -15,14 +15,16 @@ from jax.core import Tracer
 RK4_ENV = "SEPJAX_RK4"
 RK4_FORMS = ("auto", "unrolled", "loop")
 
-# The tracers of jax.jvp/jacfwd and of jax.grad/vjp (linearize): JAX has no public
-# name for them. Without them (another JAX) "auto" falls back to the unrolled form.
+# The tracers of jax.jvp/jacfwd (forward mode) and of jax.grad/vjp/linearize
+# (reverse mode): JAX has no public name for them. Without them (another JAX)
+# "auto" falls back to the unrolled form.
 try:
     from jax._src.interpreters.ad import JVPTracer, LinearizeTracer
 
+    _FORWARD: tuple[type, ...] = (JVPTracer,)
     _AD_TRACERS: tuple[type, ...] = (JVPTracer, LinearizeTracer)
 except ImportError:  # pragma: no cover
-    _AD_TRACERS = ()
+    _FORWARD = _AD_TRACERS = ()
 
 
 @functools.cache
@@ -35,30 +37,43 @@ def rk4_form() -> str:
     return form
 
 
+def _traced_by(tree, kinds: tuple[type, ...]) -> bool:
+    for x in jax.tree_util.tree_leaves(tree):
+        while isinstance(x, Tracer):
+            if isinstance(x, kinds):
+                return True
+            # a BatchTracer's own value, an AD tracer's primal (nested derivatives)
+            x = getattr(x, "val", None) if hasattr(x, "val") else getattr(x, "primal", None)
+    return False
+
+
 def differentiated(tree) -> bool:
     """Whether a leaf of ``tree`` is being differentiated (a value that a jvp, jacfwd,
     grad or vjp traces, also under vmap inside them)."""
-    for x in jax.tree_util.tree_leaves(tree):
-        while isinstance(x, Tracer):
-            if isinstance(x, _AD_TRACERS):
-                return True
-            x = getattr(x, "val", None)  # a BatchTracer's own value
-    return False
+    return _traced_by(tree, _AD_TRACERS)
+
+
+def forward_differentiated(tree) -> bool:
+    """Whether a leaf of ``tree`` carries a forward-mode tangent (jvp, jacfwd, also
+    under vmap inside them, or around a reverse-mode derivative)."""
+    return _traced_by(tree, _FORWARD)
 
 
 def default_unroll(tree=()) -> bool:
     """Whether ``rollout`` of the inputs ``tree`` writes the RK4 stages out.
 
-    "auto": written out for a plain run, one loop over them where the inputs are
-    differentiated. On this project's 2-core machine (benchmarks/RESULTS.md, "The
-    stage loop for derivatives") the loop compiles a derivative 1.4-3 x faster; it
-    runs a gradient 1.4-1.7 x slower on the commands' XLA:CPU path (faster on
-    XLA's default one), which pays up to about 30 forward-mode or 120 reverse-mode
-    gradients of the default case, and a plain run up to 4.7 x slower. Results
-    agree to rounding (1e-12)."""
+    "auto": written out for a plain run and under reverse mode, one loop over them
+    under forward mode. On this project's 2-core machine (benchmarks/RESULTS.md,
+    "The stage loop for derivatives" and "Reverse mode: a checkpoint per step")
+    the loop compiles a forward-mode gradient about 3 x faster and runs it
+    1.4-1.7 x slower on the commands' XLA:CPU path, which pays up to about 30
+    gradients of the default case. Under reverse mode each step is recomputed
+    from its stored carry, and the written-out stages ran the default case's
+    gradient 2.1 x faster than the loop for about 3 s more compile. A plain run
+    is up to 4.7 x slower on the loop. Results agree to rounding (1e-12)."""
     form = rk4_form()
     if form == "auto":
-        return not differentiated(tree)
+        return not forward_differentiated(tree)
     return form == "unrolled"
 
 

@@ -184,17 +184,17 @@ def test_the_rk4_stage_loop_gives_the_unrolled_steps_results():
 
 
 @pytest.mark.slow
-def test_a_differentiated_rollout_loops_over_the_rk4_stages_and_a_plain_one_does_not():
-    """``unroll=None`` ("auto"): one vector field in the program where the inputs are
-    differentiated (jvp, jacfwd, grad, and vmap inside grad), four otherwise
-    (a plain run, jit, vmap)."""
+def test_forward_mode_loops_over_the_rk4_stages_and_reverse_mode_writes_them_out():
+    """``unroll=None`` ("auto"): one vector field in the program under forward mode
+    (jvp, jacfwd, also vmapped), the four stages written out for a plain run (jit,
+    vmap) and under reverse mode (grad, also of a vmap), whose steps are
+    rematerialised one at a time."""
     p = make_params('sim.contact="smooth"', "sim.duration=0.6")
     k = p.gaskets.stiffness
 
-    def load(k):
-        return integrate.rollout(
-            p.replace(gaskets=p.gaskets.replace(stiffness=k))
-        ).metrics.peak_load
+    def load(k, unroll=None):
+        q = p.replace(gaskets=p.gaskets.replace(stiffness=k))
+        return integrate.rollout(q, unroll=unroll).metrics.peak_load
 
     def fields(fn, *args):
         return str(jax.make_jaxpr(fn)(*args)).count("name=vector_field_aux")
@@ -202,9 +202,11 @@ def test_a_differentiated_rollout_loops_over_the_rk4_stages_and_a_plain_one_does
     ks = jnp.stack([k, 2 * k])
     assert fields(load, k) == fields(jax.vmap(load), ks) == 4
     assert fields(lambda k: jax.jvp(load, (k,), (k,))[1], k) == fields(jax.jacfwd(load), k) == 1
-    # a gradient's jaxpr holds the field 10 times with the loop, 24 times unrolled
-    assert fields(jax.grad(load), k) == 10
-    assert fields(jax.grad(lambda k: jnp.sum(jax.vmap(load)(jnp.stack([k, 2 * k])))), k) == 10
+    assert fields(jax.vmap(jax.jacfwd(load)), ks) == 1
+    unrolled = fields(jax.grad(lambda k: load(k, True)), k)
+    assert unrolled > fields(jax.grad(lambda k: load(k, False)), k)
+    assert fields(jax.grad(load), k) == unrolled
+    assert fields(jax.grad(lambda k: jnp.sum(jax.vmap(load)(jnp.stack([k, 2 * k])))), k) == unrolled
     assert not stepform.differentiated((p, None))
 
 
