@@ -35,8 +35,9 @@ jax.config.update("jax_enable_x64", True)
 from sepjax import xla_cpu; xla_cpu.configure()  # before the first computation (README, Speed)
 SMALL = os.environ.get("SEPJAX_NOTEBOOK_SMALL") == "1"
 # Small: the shortened case (RK4 step 0.25 ms), four gaskets whose positions vary, two
-# knots: every design has at most 7 variables and takes forward-mode gradients. Full:
-# the default case, 20 gaskets with a stiffness each per wall, seven knots.
+# knots: the push alone (2 variables) takes forward-mode gradients, the layouts (5 and 7)
+# reverse mode. Full: the default case, 20 gaskets with a stiffness each per wall, seven
+# knots.
 SHORT = ["sim.duration=0.7", "launch.time=0.05", "sim.dt=2.5e-4"] if SMALL else []
 COUNT, KNOTS, STEPS = (4, 2, 3) if SMALL else (20, 7, 40)
 GASKETS = ["positions"] if SMALL else ["stiffness"]

@@ -300,13 +300,13 @@ def lagrangian(j, g, lam):
 
 
 # Designs of at most this many variables take forward-mode gradients, larger ones
-# reverse mode. benchmarks/gradient_k.py (default case, commands' path; RESULTS.md):
-# one gradient costs 2.6 times J alone in forward mode at K = 3, 5.0 at K = 10, 7.0 at
-# K = 20 and 25 at K = 40; 2.4-2.7 in reverse mode at any K. Per gradient they cross
-# at K = 3, but the reverse program compiles in about 103 s against 22-31 s: over a
-# 40-step run from a cold cache forward mode is the faster up to K = 20, from a warm
-# one reverse mode from K = 4. At 7 a cold run saves about 55 s, a warm one loses 25.
-FORWARD_MAX = 7
+# reverse mode. benchmarks/gradient_k.py (default case, commands' path; RESULTS.md,
+# "Reverse mode: a checkpoint per step"): forward mode costs 4.5 times J alone at
+# K = 3, 5.8 at K = 7 and 7.0 at K = 10, compiling in 3.6-3.8 s; reverse mode 2.7 at
+# any K, compiling in 11-12 s. Per gradient reverse mode is the cheaper from K = 3;
+# over a 40-step run from a cold cache, counting compilation, from K = 4 (21.0 s
+# either way there; at K = 3 forward mode saves 1 s cold and loses 6 s warm).
+FORWARD_MAX = 4
 
 
 def make_step(space: Space, params: Params, goal: Goal, limits: dict, rob: Robust | None = None):
