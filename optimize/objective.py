@@ -9,9 +9,11 @@ penalties). The temperatures are fixed once, from the baseline in smooth mode:
 τ_P = r · max|η2|, τ_F = r · max load, r = ``temperature`` (default 1 %).
 
 Gradients are taken in forward mode (``jax.jacfwd``): a design has three
-variables, so three tangents carried along one rollout cost less than a
-reverse pass and need no stored trajectory at all (memory independent of the
-run length). ``jax.grad`` works too (the rollout is checkpointed).
+variables, whose tangents carried along one rollout compile in about a quarter
+of a reverse pass's time (3.2–3.7 s against 13 s on the default case), run at
+most 1.35 × longer (0.36–0.43 s against 0.32 s; benchmarks/RESULTS.md) and need
+no stored trajectory at all (memory independent of the run length). ``jax.grad``
+works too (the rollout is checkpointed step by step).
 """
 
 from __future__ import annotations
