@@ -226,6 +226,8 @@ def _metrics_of(params: Params, lay: Layout, tau, c: rb.Conditions | None, rever
         return rollout(_under(params, lay, *cond), temperature=tau).metrics
 
     if reverse:
+        # Inside the checkpoint the rollout sees plain values, not reverse-mode
+        # tracers, and writes its RK4 stages out: the form reverse mode takes anyway.
         return jax.lax.map(jax.checkpoint(one), (c.sections, c.factor))
     return jax.vmap(one)((c.sections, c.factor))
 
@@ -303,9 +305,10 @@ def lagrangian(j, g, lam):
 # reverse mode. benchmarks/gradient_k.py (default case, commands' path; RESULTS.md,
 # "Reverse mode: a checkpoint per step"): forward mode costs 4.5 times J alone at
 # K = 3, 5.8 at K = 7 and 7.0 at K = 10, compiling in 3.6-3.8 s; reverse mode 2.7 at
-# any K, compiling in 11-12 s. Per gradient reverse mode is the cheaper from K = 3;
-# over a 40-step run from a cold cache, counting compilation, from K = 4 (21.0 s
-# either way there; at K = 3 forward mode saves 1 s cold and loses 6 s warm).
+# any K, compiling in 11-12 s. Per gradient reverse mode is the cheaper at every K
+# measured; over a 40-step run from a cold cache, counting compilation, the two are
+# level near K = 4 (about 21 s each, interpolated) and reverse mode wins above it (at
+# K = 3 forward mode saves 1 s cold and loses 6 s warm).
 FORWARD_MAX = 4
 
 

@@ -9,7 +9,7 @@ penalties). The temperatures are fixed once, from the baseline in smooth mode:
 τ_P = r · max|η2|, τ_F = r · max load, r = ``temperature`` (default 1 %).
 
 Gradients are taken in forward mode (``jax.jacfwd``): a design has three
-variables, whose tangents carried along one rollout compile in about a quarter
+variables, whose tangents carried along one rollout compile in under a third
 of a reverse pass's time (3.2–3.7 s against 13 s on the default case), run at
 most 1.35 × longer (0.36–0.43 s against 0.32 s; benchmarks/RESULTS.md) and need
 no stored trajectory at all (memory independent of the run length). ``jax.grad``

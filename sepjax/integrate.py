@@ -264,9 +264,9 @@ def rollout(
     τ_F [N]) of the smooth maxima in the metrics (default
     ``metrics.DEFAULT_TEMPERATURE``).
 
-    Reverse-mode memory is bounded: each step is rematerialised
-    (``jax.checkpoint``), so a gradient stores one carry per step (about 1 KB)
-    rather than every RK4 stage's intermediates.
+    Reverse-mode memory grows with ``sim.n_steps`` by one carry (about 1 KB) a
+    step: each step is rematerialised (``jax.checkpoint``), so a gradient stores
+    its carries rather than every RK4 stage's intermediates.
 
     With ``branch`` each step evaluates only its own stage's equations (a
     ``lax.cond``): ``simulate`` ran 4–25 % faster with it (benchmarks/RESULTS.md).

@@ -1,7 +1,7 @@
 """How a rollout writes its RK4 step (static, part of a program's signature):
 ``Form`` (branching or selecting stages, RK4 stages unrolled or looped) and the
-default choice of the RK4 form, $SEPJAX_RK4 and whether the inputs are being
-differentiated (README, "The RK4 form")."""
+default choice of the RK4 form, $SEPJAX_RK4 and whether the inputs carry
+forward-mode tangents (README, "The RK4 form")."""
 
 from __future__ import annotations
 
@@ -15,16 +15,15 @@ from jax.core import Tracer
 RK4_ENV = "SEPJAX_RK4"
 RK4_FORMS = ("auto", "unrolled", "loop")
 
-# The tracers of jax.jvp/jacfwd (forward mode) and of jax.grad/vjp/linearize
-# (reverse mode): JAX has no public name for them. Without them (another JAX)
-# "auto" falls back to the unrolled form.
+# The tracer of jax.jvp/jacfwd (forward mode; jax.grad/vjp/linearize trace with
+# another, LinearizeTracer): JAX has no public name for it. Without it (another
+# JAX) "auto" falls back to the unrolled form.
 try:
-    from jax._src.interpreters.ad import JVPTracer, LinearizeTracer
+    from jax._src.interpreters.ad import JVPTracer
 
     _FORWARD: tuple[type, ...] = (JVPTracer,)
-    _AD_TRACERS: tuple[type, ...] = (JVPTracer, LinearizeTracer)
 except ImportError:  # pragma: no cover
-    _FORWARD = _AD_TRACERS = ()
+    _FORWARD = ()
 
 
 @functools.cache
@@ -47,15 +46,11 @@ def _traced_by(tree, kinds: tuple[type, ...]) -> bool:
     return False
 
 
-def differentiated(tree) -> bool:
-    """Whether a leaf of ``tree`` is being differentiated (a value that a jvp, jacfwd,
-    grad or vjp traces, also under vmap inside them)."""
-    return _traced_by(tree, _AD_TRACERS)
-
-
 def forward_differentiated(tree) -> bool:
     """Whether a leaf of ``tree`` carries a forward-mode tangent (jvp, jacfwd, also
-    under vmap inside them, or around a reverse-mode derivative)."""
+    under vmap inside them, or around a reverse-mode derivative as in jax.hessian).
+    Only tracers that reach the leaves count: inside a jit, checkpoint or scan
+    body that a derivative traces from outside, the leaves are plain."""
     return _traced_by(tree, _FORWARD)
 
 

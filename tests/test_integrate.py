@@ -207,7 +207,47 @@ def test_forward_mode_loops_over_the_rk4_stages_and_reverse_mode_writes_them_out
     assert unrolled > fields(jax.grad(lambda k: load(k, False)), k)
     assert fields(jax.grad(load), k) == unrolled
     assert fields(jax.grad(lambda k: jnp.sum(jax.vmap(load)(jnp.stack([k, 2 * k])))), k) == unrolled
-    assert not stepform.differentiated((p, None))
+    assert not stepform.forward_differentiated((p, None))
+
+
+def test_forward_mode_is_told_apart_from_reverse_mode_in_nested_derivatives():
+    """``stepform.forward_differentiated`` sees a forward-mode tangent wherever one
+    reaches the value, through vmaps and around reverse mode; pure reverse mode has
+    none."""
+    seen = []
+
+    def f(x):
+        seen.append(stepform.forward_differentiated(x))
+        return jnp.sum(jnp.sin(x) ** 2)
+
+    x = jnp.ones(2)
+    cases = {
+        "plain": lambda: f(x),
+        "grad": lambda: jax.grad(f)(x),
+        "jacrev": lambda: jax.jacrev(f)(x),
+        "linearize": lambda: jax.linearize(f, x),
+        "vmap(grad)": lambda: jax.vmap(jax.grad(f))(jnp.ones((3, 2))),
+        "jacfwd": lambda: jax.jacfwd(f)(x),
+        "vmap(jacfwd)": lambda: jax.vmap(jax.jacfwd(f))(jnp.ones((3, 2))),
+        "hessian": lambda: jax.hessian(f)(x),
+        "jvp(grad)": lambda: jax.jvp(jax.grad(f), (x,), (x,)),
+    }
+    got = {}
+    for name, run in cases.items():
+        seen.clear()
+        run()
+        got[name] = seen[0]
+    assert got == {
+        "plain": False,
+        "grad": False,
+        "jacrev": False,
+        "linearize": False,
+        "vmap(grad)": False,
+        "jacfwd": True,
+        "vmap(jacfwd)": True,
+        "hessian": True,
+        "jvp(grad)": True,
+    }
 
 
 @pytest.mark.slow
