@@ -36,22 +36,18 @@ def rk4_form() -> str:
     return form
 
 
-def _traced_by(tree, kinds: tuple[type, ...]) -> bool:
-    for x in jax.tree_util.tree_leaves(tree):
-        while isinstance(x, Tracer):
-            if isinstance(x, kinds):
-                return True
-            # a BatchTracer's own value, an AD tracer's primal (nested derivatives)
-            x = getattr(x, "val", None) if hasattr(x, "val") else getattr(x, "primal", None)
-    return False
-
-
 def forward_differentiated(tree) -> bool:
     """Whether a leaf of ``tree`` carries a forward-mode tangent (jvp, jacfwd, also
     under vmap inside them, or around a reverse-mode derivative as in jax.hessian).
     Only tracers that reach the leaves count: inside a jit, checkpoint or scan
     body that a derivative traces from outside, the leaves are plain."""
-    return _traced_by(tree, _FORWARD)
+    for x in jax.tree_util.tree_leaves(tree):
+        while isinstance(x, Tracer):
+            if isinstance(x, _FORWARD):
+                return True
+            # a BatchTracer's own value, an AD tracer's primal (nested derivatives)
+            x = getattr(x, "val", None) if hasattr(x, "val") else getattr(x, "primal", None)
+    return False
 
 
 def default_unroll(tree=()) -> bool:
@@ -61,7 +57,7 @@ def default_unroll(tree=()) -> bool:
     under forward mode. On this project's 2-core machine (benchmarks/RESULTS.md,
     "The stage loop for derivatives" and "Reverse mode: a checkpoint per step")
     the loop compiles a forward-mode gradient about 3 x faster and runs it
-    1.4-1.7 x slower on the commands' XLA:CPU path, which pays up to about 30
+    1.4-1.7 x slower on the commands' XLA:CPU path, which pays up to about 30-40
     gradients of the default case. Under reverse mode each step is recomputed
     from its stored carry, and the written-out stages ran the default case's
     gradient 2.1 x faster than the loop for about 3 s more compile. A plain run

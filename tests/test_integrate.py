@@ -187,8 +187,7 @@ def test_the_rk4_stage_loop_gives_the_unrolled_steps_results():
 def test_forward_mode_loops_over_the_rk4_stages_and_reverse_mode_writes_them_out():
     """``unroll=None`` ("auto"): one vector field in the program under forward mode
     (jvp, jacfwd, also vmapped), the four stages written out for a plain run (jit,
-    vmap) and under reverse mode (grad, also of a vmap), whose steps are
-    rematerialised one at a time."""
+    vmap) and under reverse mode (grad, also of a vmap)."""
     p = make_params('sim.contact="smooth"', "sim.duration=0.6")
     k = p.gaskets.stiffness
 
